@@ -48,8 +48,8 @@ def main() -> None:
     import torch
 
     import envs
+    from refine.learn import LearnConfig, learn
     from spectrl.atomic import atomic_write_text
-    from spectrl.learn import LearnConfig, learn
 
     import_seconds = time.perf_counter() - t_import
     torch.set_num_threads(1)

@@ -37,9 +37,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 import torch
 
 import envs
+from refine.learn import LearnConfig, PPOConfig, Session, wilson_interval
+from refine.learn.ppo import CONFIGS
 from spectrl.atomic import atomic_write_text
-from spectrl.learn import LearnConfig, PPOConfig, Session, wilson_interval
-from spectrl.learn.ppo import CONFIGS
 
 #: candidates measured besides the named configurations (not selectable by name elsewhere)
 CANDIDATES: dict[str, PPOConfig] = {

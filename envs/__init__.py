@@ -5,7 +5,9 @@ Importing the package registers the ``autospec/...`` ids (see :mod:`envs.registr
 """
 
 from envs.adapters import PandaEdgeEnvFactory, RoomsEdgeEnvFactory, edge_env_factory, scenario_graph
+from envs.edge import EdgeEnvFactory, FactoryBase, Prefix, PrefixEdge, ReplayEdgeEnvFactory
 from envs.errors import EnvError, LayoutError
+from envs.gym_replay import GymReplayFactory, GymReplayVecEnv
 from envs.registration import PANDA_ID, ROOMS_IDS, all_ids, register_all
 from envs.rooms import (
     BoxReachTask,
@@ -26,9 +28,16 @@ __all__ = [
     "ROOMS_IDS",
     "BoxReachTask",
     "Door",
+    "EdgeEnvFactory",
     "EnvError",
+    "FactoryBase",
+    "GymReplayFactory",
+    "GymReplayVecEnv",
     "LayoutError",
     "PandaEdgeEnvFactory",
+    "Prefix",
+    "PrefixEdge",
+    "ReplayEdgeEnvFactory",
     "RoomsEdgeEnvFactory",
     "RoomsEnv",
     "RoomsLayout",

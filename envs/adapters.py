@@ -1,5 +1,5 @@
 """Adapters from the project's environments to the learners' interface
-(:class:`spectrl.learn.envapi.EdgeEnvFactory`), and abstract graphs for the scenarios' specs."""
+(:class:`envs.edge.EdgeEnvFactory`), and abstract graphs for the scenarios' specs."""
 
 from __future__ import annotations
 
@@ -9,14 +9,14 @@ import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
 
+from envs.edge import FactoryBase
 from envs.errors import EnvError
 from envs.rooms.dynamics import observations
 from envs.rooms.layout import RoomsLayout
-from envs.rooms.task import FloatArray, Sampler, TaskFn
 from envs.rooms.vec_env import RoomsVecEnv
 from envs.scenarios import Scenario, get_scenario
+from envs.types import FloatArray, Sampler, TaskFn
 from spectrl.graph import AbstractGraph
-from spectrl.learn.envapi import FactoryBase
 
 
 class RoomsEdgeEnvFactory(FactoryBase):

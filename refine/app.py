@@ -7,13 +7,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from refine.learn import EdgeEnvFactory, LearnConfig, LearnResult
 from refine.loop import Attempt, RefineConfig, autospec, learn
 from refine.plots import plot_refinement, plot_success
 from refine.procedures import Params
 from refine.run import RunDir
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph
-from spectrl.learn import EdgeEnvFactory, LearnConfig, LearnResult
 from spectrl.specfile import Spec, load_spec
 from verify import checker
 from verify.export import CertifiedChain
@@ -177,7 +177,7 @@ def run_target(args: argparse.Namespace) -> int:
 def _threads(ppo: str, threads: int) -> Any:
     import dataclasses
 
-    from spectrl.learn import get_config
+    from refine.learn import get_config
 
     return dataclasses.replace(get_config(ppo), torch_threads=threads)
 

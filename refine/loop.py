@@ -15,11 +15,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from refine.learn import EdgeEnvFactory, LearnConfig, LearnResult
+from refine.learn import learn as run_learner
 from refine.procedures import Candidate, CannotRefine, Params, candidates
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
-from spectrl.learn import EdgeEnvFactory, LearnConfig, LearnResult
-from spectrl.learn import learn as run_learner
 from verify.export import CertifiedChain
 from verify.witness import StepReport, verify_step
 

@@ -34,7 +34,7 @@ Witness = dict[str, str | None]
 
 
 class Rollouts(Protocol):
-    """What the procedures read from an edge's evaluation rollouts (see ``spectrl.learn``)."""
+    """What the procedures read from an edge's evaluation rollouts (see ``refine.learn``)."""
 
     @property
     def trajectories(self) -> Sequence[np.ndarray]: ...

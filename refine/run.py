@@ -21,11 +21,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from refine.learn import LearnResult, load_policies, save_policies
 from refine.loop import Attempt
 from spectrl.atomic import atomic_write_text
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
-from spectrl.learn import LearnResult, load_policies, save_policies
 from verify import checker
 from verify.export import CertifiedChain, write_json_atomic
 

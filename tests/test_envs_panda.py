@@ -77,7 +77,7 @@ def test_regions_geometry() -> None:
 def test_panda_edge_factory_matches_single_envs() -> None:
     import envs
     from envs.adapters import PandaEdgeEnvFactory
-    from spectrl.learn import EdgeEnvFactory
+    from envs.edge import EdgeEnvFactory
 
     f = envs.edge_env_factory("autospec/PandaWall-v0")
     assert isinstance(f, PandaEdgeEnvFactory) and isinstance(f, EdgeEnvFactory)
@@ -145,7 +145,7 @@ def test_panda_vec_env_task_and_auto_reset() -> None:
 def test_panda_learns_end_to_end_with_a_tiny_budget() -> None:
     import envs
     from envs.scenarios import spec_for
-    from spectrl.learn import LearnConfig, PPOConfig, learn
+    from refine.learn import LearnConfig, PPOConfig, learn
 
     f = envs.edge_env_factory("panda_wall")
     g = spec_for("panda_wall").compile()

@@ -9,9 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import envs
-from spectrl.errors import LearnError
-from spectrl.graph import AbstractGraph, satisfies
-from spectrl.learn import (
+from refine.learn import (
     EdgeTask,
     LearnConfig,
     PPOConfig,
@@ -25,6 +23,8 @@ from spectrl.learn import (
     target_point,
     wilson_interval,
 )
+from spectrl.errors import LearnError
+from spectrl.graph import AbstractGraph, satisfies
 from spectrl.regions import Region
 
 torch.set_num_threads(1)

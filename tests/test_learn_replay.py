@@ -10,19 +10,11 @@ import pytest
 import torch
 from numpy.typing import NDArray
 
+from envs.edge import EdgeEnvFactory, PrefixEdge, ReplayEdgeEnvFactory
+from envs.gym_replay import GymReplayFactory, GymReplayVecEnv
+from refine.learn import LearnConfig, PPOConfig, Session, learn
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph
-from spectrl.learn import (
-    EdgeEnvFactory,
-    GymReplayFactory,
-    GymReplayVecEnv,
-    LearnConfig,
-    PPOConfig,
-    PrefixEdge,
-    ReplayEdgeEnvFactory,
-    Session,
-    learn,
-)
 from spectrl.regions import Region
 
 torch.set_num_threads(1)

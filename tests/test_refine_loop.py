@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import refine.loop as loop
+from refine.learn import LearnConfig
 from refine.loop import RefineConfig, autospec
 from refine.procedures import Candidate
 from spectrl.graph import AbstractGraph, EdgeKey
-from spectrl.learn import LearnConfig
 from spectrl.regions import Region
 
 

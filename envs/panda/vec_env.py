@@ -15,7 +15,7 @@ envs reset automatically, with ``infos[k]["terminal_observation"]`` and
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -27,9 +27,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvS
 
 from envs.errors import EnvError
 from envs.panda.env import PandaWallEnv
-from envs.rooms.task import FloatArray, TaskFn, check_task_output
+from envs.rooms.task import check_task_output
+from envs.types import FloatArray, Sampler, TaskFn
 
-Sampler3 = Callable[[np.random.Generator, int], FloatArray]
 #: tries per reset when a sampled start is not reachable by the arm (sampler starts only)
 RESAMPLE_TRIES = 10
 
@@ -56,7 +56,7 @@ class PandaVecEnv(VecEnv):
         self,
         num_envs: int,
         *,
-        starts: Sampler3 | FloatArray,
+        starts: Sampler | FloatArray,
         target: FloatArray,
         task: TaskFn | None = None,
         max_episode_steps: int = 100,
@@ -72,7 +72,7 @@ class PandaVecEnv(VecEnv):
         self.arm = arm if arm is not None else PandaWallEnv()
         self.task = task
         self.max_episode_steps = int(max_episode_steps)
-        self.start_source: Sampler3 | FloatArray = (
+        self.start_source: Sampler | FloatArray = (
             starts if callable(starts) else _rows("starts", starts, n))
         self.targets: FloatArray = _rows("target", target, n)
         self._reset_targets = self.targets.copy()

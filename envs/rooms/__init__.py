@@ -13,14 +13,13 @@ from envs.rooms.env import PointSource, RoomsEnv
 from envs.rooms.layout import DEFAULT_DOOR, Door, RoomsLayout, door_key, grid_layout
 from envs.rooms.task import (
     BoxReachTask,
-    Sampler,
-    TaskFn,
     box_sampler,
     choice_sampler,
     dist_to_boxes,
     in_boxes,
 )
 from envs.rooms.vec_env import RoomsVecEnv
+from envs.types import Sampler, TaskFn
 
 __all__ = [
     "DEFAULT_DOOR",

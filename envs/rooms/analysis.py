@@ -17,7 +17,8 @@ from numpy.typing import NDArray
 from envs.errors import EnvError
 from envs.rooms.dynamics import classify, segment_allowed
 from envs.rooms.layout import Room, RoomsLayout
-from envs.rooms.task import Box, in_boxes
+from envs.rooms.task import in_boxes
+from envs.types import Box
 
 _OFFSETS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)])
 

@@ -10,29 +10,13 @@ end only at the horizon. The learners package builds its edge tasks on this prot
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
 
 import numpy as np
-from numpy.typing import NDArray
 
 from envs.errors import EnvError
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
-Box = tuple[Sequence[float], Sequence[float]]
-
-#: ``sampler(rng, n) -> (n, 2)`` float64 array of states (or target points).
-Sampler = Callable[[np.random.Generator, int], FloatArray]
-
-
-@runtime_checkable
-class TaskFn(Protocol):
-    """Vectorised reward and termination of a transition batch."""
-
-    def __call__(self, prev_states: FloatArray, states: FloatArray) -> tuple[FloatArray, BoolArray]:
-        ...
+from envs.types import BoolArray, Box, FloatArray, Sampler
 
 
 def check_task_output(out: object, n: int) -> tuple[FloatArray, BoolArray]:

@@ -30,7 +30,8 @@ from envs.rooms.env import (
     observation_space,
 )
 from envs.rooms.layout import RoomsLayout
-from envs.rooms.task import FloatArray, TaskFn, check_task_output
+from envs.rooms.task import check_task_output
+from envs.types import FloatArray, TaskFn
 
 
 class RoomsVecEnv(VecEnv):

@@ -27,7 +27,6 @@ import numpy as np
 from envs.errors import LayoutError
 from envs.rooms.env import RoomsEnv
 from envs.rooms.layout import Room, RoomsLayout
-from envs.rooms.task import TaskFn
 from envs.rooms.vec_env import RoomsVecEnv
 from envs.scenarios.specs import (
     Box,
@@ -39,6 +38,7 @@ from envs.scenarios.specs import (
     spec_file,
     spec_from_boxes,
 )
+from envs.types import TaskFn
 from spectrl.formula import format_formula
 from spectrl.specfile import Spec
 

@@ -20,12 +20,12 @@ from pathlib import Path
 from typing import Any
 
 from envs.errors import LayoutError
+from envs.types import Box
 from spectrl.formula import Achieve, Ensuring, Formula, Not, Seq, formula_atoms
 from spectrl.regions.rational import exact
 from spectrl.specfile import Spec, load_spec, loads_spec
 from spectrl.tomltext import key_text, value_text
 
-Box = tuple[tuple[float, ...], tuple[float, ...]]
 Regions = dict[str, tuple[Box, ...]]
 
 #: the directory of the packaged spec files

@@ -7,7 +7,6 @@ the regions live in ("spec space"), ``(N, state_dim)`` float64 arrays.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -15,16 +14,9 @@ import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
 
+from envs.types import FloatArray, Sampler, TaskFn
 from spectrl.graph import EdgeKey
 from spectrl.regions import Region
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
-
-#: ``sampler(rng, n) -> (n, state_dim)`` spec-space states.
-Sampler = Callable[[np.random.Generator, int], FloatArray]
-#: ``task(prev_states, states) -> (reward (N,), terminated (N,))``, called once per step.
-TaskFn = Callable[[FloatArray, FloatArray], tuple[FloatArray, BoolArray]]
 
 
 class BatchPolicy(Protocol):

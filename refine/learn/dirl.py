@@ -6,9 +6,9 @@ from __future__ import annotations
 import heapq
 import math
 
+from refine.learn.base import Learner, Session
+from refine.learn.policy import EdgePolicy
 from spectrl.graph import EdgeKey
-from spectrl.learn.base import Learner, Session
-from spectrl.learn.policy import EdgePolicy
 
 
 class DiRL(Learner):

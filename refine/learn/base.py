@@ -17,23 +17,11 @@ from typing import Any, ClassVar, cast
 
 import numpy as np
 
-from spectrl.atomic import atomic_write_text
-from spectrl.errors import LearnError
-from spectrl.graph import AbstractGraph, EdgeKey
-from spectrl.learn.envapi import (
-    BoolArray,
-    EdgeEnvFactory,
-    FloatArray,
-    Prefix,
-    PrefixEdge,
-    ReplayEdgeEnvFactory,
-    Sampler,
-    TaskFn,
-    replays,
-)
-from spectrl.learn.path import PathRollouts, path_edges, run_path
-from spectrl.learn.policy import EdgePolicy, save_policies
-from spectrl.learn.ppo import (
+from envs.edge import EdgeEnvFactory, Prefix, PrefixEdge, ReplayEdgeEnvFactory, replays
+from envs.types import BoolArray, FloatArray, Sampler, TaskFn
+from refine.learn.path import PathRollouts, path_edges, run_path
+from refine.learn.policy import EdgePolicy, save_policies
+from refine.learn.ppo import (
     ObsScaler,
     PPOConfig,
     ScaledVecEnv,
@@ -41,8 +29,11 @@ from spectrl.learn.ppo import (
     make_ppo,
     set_threads,
 )
-from spectrl.learn.rollouts import EdgeRollouts, run_edge
-from spectrl.learn.task import EdgeTask
+from refine.learn.rollouts import EdgeRollouts, run_edge
+from refine.learn.task import EdgeTask
+from spectrl.atomic import atomic_write_text
+from spectrl.errors import LearnError
+from spectrl.graph import AbstractGraph, EdgeKey
 
 
 @dataclass(frozen=True)
@@ -71,7 +62,7 @@ class LearnConfig:
     * ``edge_horizon``: steps per edge (default: the factory's horizon).
     * ``deterministic``: evaluate with the policies' deterministic actions.
     * reward shaping: ``reach_bonus``, ``unsafe_penalty``, ``progress_scale`` (see
-      :mod:`spectrl.learn.task`).
+      :mod:`refine.learn.task`).
     * ``progress``: a tqdm bar; ``log_dir``: TensorBoard scalars (per-edge success).
     """
 
@@ -198,7 +189,7 @@ class LearnResult:
         }
 
     def save(self, directory: str | os.PathLike[str]) -> None:
-        """``summary.json`` and the policies (see :func:`spectrl.learn.policy.save_policies`)."""
+        """``summary.json`` and the policies (see :func:`refine.learn.policy.save_policies`)."""
         save_policies(directory, self.policies)
         atomic_write_text(
             Path(directory) / "summary.json", json.dumps(self.summary(), indent=1) + "\n"
@@ -323,7 +314,7 @@ class Session:
 
     def prefix(self, vertex: str) -> Prefix:
         """The path policy from the source to ``vertex`` along the recorded best incoming edges
-        (``via``), as a :data:`~spectrl.learn.envapi.Prefix` for a replaying factory."""
+        (``via``), as a :data:`~envs.edge.Prefix` for a replaying factory."""
         out: list[PrefixEdge] = []
         v = vertex
         while v != self.graph.source:

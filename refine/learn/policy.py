@@ -20,11 +20,11 @@ import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3 import PPO
 
+from envs.types import FloatArray
+from refine.learn.ppo import ObsScaler, PPOConfig, set_threads
 from spectrl.atomic import atomic_path, atomic_write_text
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
-from spectrl.learn.envapi import FloatArray
-from spectrl.learn.ppo import ObsScaler, PPOConfig, set_threads
 
 FORMAT = "autospec.policies"
 VERSION = 1

@@ -15,17 +15,11 @@ from typing import cast
 import numpy as np
 from numpy.typing import NDArray
 
+from envs.edge import BatchPolicy, EdgeEnvFactory, Prefix, ReplayEdgeEnvFactory
+from envs.types import BoolArray, FloatArray
+from refine.learn.stats import wilson_interval
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
-from spectrl.learn.envapi import (
-    BatchPolicy,
-    BoolArray,
-    EdgeEnvFactory,
-    FloatArray,
-    Prefix,
-    ReplayEdgeEnvFactory,
-)
-from spectrl.learn.stats import wilson_interval
 from spectrl.regions import Region
 
 IntArray = NDArray[np.int64]
@@ -168,7 +162,7 @@ def run_edge(
 ) -> EdgeRollouts:
     """Roll the edge policy out from each row of ``starts`` (one env per start, batched) for at
     most ``horizon`` steps; stops early once every run has reached or left the safe set.
-    ``replay``: for a replaying factory (:class:`~spectrl.learn.envapi.ReplayEdgeEnvFactory`),
+    ``replay``: for a replaying factory (:class:`~envs.edge.ReplayEdgeEnvFactory`),
     start each env by replaying this prefix instead (``starts`` then only gives the number of
     runs and the dimension; the trajectories start where the replay handed over)."""
     starts = np.asarray(starts, dtype=np.float64)

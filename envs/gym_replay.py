@@ -22,9 +22,10 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
+from envs.edge import FactoryBase, Prefix
+from envs.types import FloatArray, Sampler, TaskFn
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
-from spectrl.learn.envapi import FactoryBase, FloatArray, Prefix, Sampler, TaskFn
 
 ObsArray = NDArray[np.float32]
 StateFn = Callable[[Any], Any]
@@ -334,7 +335,7 @@ class GymReplayVecEnv(VecEnv):
 
 
 class GymReplayFactory(FactoryBase):
-    """An :class:`~spectrl.learn.envapi.EdgeEnvFactory` (with the replay extension,
+    """An :class:`~envs.edge.EdgeEnvFactory` (with the replay extension,
     ``replays = True``) for any Gymnasium environment with a ``Box`` observation space.
 
     * ``make_env()``: a fresh environment (one per env of every vec env made; closed with it).
@@ -349,7 +350,7 @@ class GymReplayFactory(FactoryBase):
 
     Starts that are samplers or arrays are ignored (the environment cannot restore a state):
     every env starts from the environment's own ``reset(seed=...)`` -- the source's edges -- or,
-    given a :data:`~spectrl.learn.envapi.Prefix`, from where the replayed path policy hands
+    given a :data:`~envs.edge.Prefix`, from where the replayed path policy hands
     over. :meth:`initial_states` resets a spare environment with seeds drawn from ``rng``.
     """
 

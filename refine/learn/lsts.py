@@ -8,7 +8,7 @@ for one chunk (``eval_every`` timesteps) and updates ``Q``. An edge whose check 
 out of the target enter it, starting from the states the learned edge reached. The run stops
 when a final vertex is learned, the active set is empty or ``total_timesteps`` are spent; an
 edge leaves the active set once it has had ``edge_timesteps``, or ``give_up`` timesteps without
-ever reaching its target (see :class:`~spectrl.learn.base.LearnConfig`).
+ever reaching its target (see :class:`~refine.learn.base.LearnConfig`).
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
+from refine.learn.base import LearnConfig, Learner, Session, edge_seed
+from refine.learn.policy import EdgePolicy
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
-from spectrl.learn.base import LearnConfig, Learner, Session, edge_seed
-from spectrl.learn.policy import EdgePolicy
 
 
 class LSTS(Learner):

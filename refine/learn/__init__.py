@@ -2,13 +2,13 @@
 
 Typical use::
 
-    from spectrl.learn import learn, LearnConfig
+    from refine.learn import learn, LearnConfig
     result = learn(graph, factory, "dirl", LearnConfig(edge_timesteps=50_000), seed=0)
     result.rollouts[edge]           # EdgeRollouts per trained edge
     result.end_to_end_p             # measured end-to-end success of the path policy
     learn(refined_graph, factory, "dirl", reuse={e: result.policies[e] for e in keep})
 
-``factory`` implements :class:`spectrl.learn.envapi.EdgeEnvFactory` (for the project's rooms
+``factory`` implements :class:`envs.edge.EdgeEnvFactory` (for the project's rooms
 scenarios: ``envs.edge_env_factory(name)``).
 """
 
@@ -17,26 +17,18 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from envs.edge import EdgeEnvFactory
+from refine.learn.base import LearnConfig, Learner, LearnResult, Session, best_path, edge_seed
+from refine.learn.dirl import DiRL
+from refine.learn.lsts import LSTS
+from refine.learn.path import PathRollouts, run_path
+from refine.learn.policy import EdgePolicy, load_policies, save_policies
+from refine.learn.ppo import FAST, PAPER, PPOConfig, get_config, set_threads
+from refine.learn.rollouts import EdgeRollouts, edge_outcome, make_rollouts, outcomes, run_edge
+from refine.learn.stats import wilson_interval
+from refine.learn.task import EdgeTask, signed_distance, target_point
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey
-from spectrl.learn.base import LearnConfig, Learner, LearnResult, Session, best_path, edge_seed
-from spectrl.learn.dirl import DiRL
-from spectrl.learn.envapi import (
-    EdgeEnvFactory,
-    Prefix,
-    PrefixEdge,
-    ReplayEdgeEnvFactory,
-    Sampler,
-    TaskFn,
-)
-from spectrl.learn.lsts import LSTS
-from spectrl.learn.path import PathRollouts, run_path
-from spectrl.learn.policy import EdgePolicy, load_policies, save_policies
-from spectrl.learn.ppo import FAST, PAPER, PPOConfig, get_config, set_threads
-from spectrl.learn.replay import GymReplayFactory, GymReplayVecEnv
-from spectrl.learn.rollouts import EdgeRollouts, edge_outcome, make_rollouts, outcomes, run_edge
-from spectrl.learn.stats import wilson_interval
-from spectrl.learn.task import EdgeTask, signed_distance, target_point
 
 LEARNERS: dict[str, type[Learner]] = {"dirl": DiRL, "lsts": LSTS}
 
@@ -79,19 +71,12 @@ __all__ = [
     "EdgePolicy",
     "EdgeRollouts",
     "EdgeTask",
-    "GymReplayFactory",
-    "GymReplayVecEnv",
     "LearnConfig",
     "LearnResult",
     "Learner",
     "PPOConfig",
     "PathRollouts",
-    "Prefix",
-    "PrefixEdge",
-    "ReplayEdgeEnvFactory",
-    "Sampler",
     "Session",
-    "TaskFn",
     "best_path",
     "edge_outcome",
     "edge_seed",

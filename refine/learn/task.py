@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
+from envs.types import BoolArray, FloatArray
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey
-from spectrl.learn.envapi import BoolArray, FloatArray
 from spectrl.regions import Region
 
 SHAPINGS = ("region", "center")
@@ -65,7 +65,7 @@ def target_point(region: Region, bounds: tuple[FloatArray, FloatArray] | None = 
 
 @dataclass(frozen=True, eq=False)
 class EdgeTask:
-    """The reach-avoid task of ``edge`` (callable as a :data:`spectrl.learn.envapi.TaskFn`)."""
+    """The reach-avoid task of ``edge`` (callable as a :data:`envs.edge.TaskFn`)."""
 
     edge: EdgeKey
     target: Region

@@ -8,11 +8,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs.edge import EdgeEnvFactory
+from envs.types import BoolArray, FloatArray
+from refine.learn.rollouts import BatchPolicy
+from refine.learn.stats import wilson_interval
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey, satisfies
-from spectrl.learn.envapi import BoolArray, EdgeEnvFactory, FloatArray
-from spectrl.learn.rollouts import BatchPolicy
-from spectrl.learn.stats import wilson_interval
 
 
 @dataclass(frozen=True, eq=False)
