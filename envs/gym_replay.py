@@ -20,14 +20,15 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices
 
 from envs.edge import FactoryBase, Prefix
 from envs.types import FloatArray, Sampler, TaskFn
+from envs.vecenv import EdgeVecEnv, Moved, ObsArray
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
+from spectrl.pathfollow import PathFollower
 
-ObsArray = NDArray[np.float32]
 StateFn = Callable[[Any], Any]
 #: ``(last edge of the replayed prefix or None, prefix ok, start state)``
 StartRecord = tuple[EdgeKey | None, bool, FloatArray]
@@ -49,19 +50,18 @@ def _target_space(
     )
 
 
-class GymReplayVecEnv(VecEnv):
+class GymReplayVecEnv(EdgeVecEnv):
     """``num_envs`` Gymnasium environments stepped in turn (DummyVecEnv style) for one edge.
 
     Observations are ``concat(env observation, target point)`` (float32); ``task`` rewards and
     terminates on the spec-space states ``state_fn(observation)`` (``None``: reward 0, no
     termination); the environment's own termination also ends an episode, and episodes are
-    truncated after ``max_episode_steps`` steps or when the environment truncates. Done envs
-    reset automatically (``infos[k]["terminal_observation"]``, ``infos[k]
-    ["TimeLimit.truncated"]``). Each reset runs ``prefix`` (see :meth:`_start`); the outcome is
-    in ``reset_infos[k]["replay"]`` (and the step info of an auto-reset) as ``{"ok", "attempts",
-    "steps"}``, and ``replay_ok[k]`` says whether env ``k``'s current episode started after a
-    successful prefix. Env ``k`` is reset with seed ``seed + k`` the first time (SB3 convention)
-    and unseeded afterwards.
+    truncated after ``max_episode_steps`` steps or when the environment truncates (SB3
+    conventions of :class:`envs.vecenv.EdgeVecEnv`). Each reset runs ``prefix`` (see
+    :meth:`_start`); the outcome is in ``reset_infos[k]["replay"]`` (and the step info of an
+    auto-reset) as ``{"ok", "attempts", "steps"}``, and ``replay_ok[k]`` says whether env
+    ``k``'s current episode started after a successful prefix. Env ``k`` is reset with seed
+    ``seed + k`` the first time (SB3 convention) and unseeded afterwards.
     """
 
     def __init__(
@@ -81,8 +81,6 @@ class GymReplayVecEnv(VecEnv):
     ) -> None:
         if not envs:
             raise LearnError("a GymReplayVecEnv needs at least one environment")
-        if max_episode_steps < 1:
-            raise LearnError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
         space = envs[0].observation_space
         if not isinstance(space, gym.spaces.Box):
             raise LearnError(f"the environment's observation space must be a Box, got {space}")
@@ -90,8 +88,6 @@ class GymReplayVecEnv(VecEnv):
         self.state_fn = state_fn
         self.state_dim = int(state_dim)
         self.prefix = tuple(prefix)
-        self.task = task
-        self.max_episode_steps = int(max_episode_steps)
         self.max_replays = int(max_replays)
         self.record = record
         n = len(self.envs)
@@ -99,11 +95,14 @@ class GymReplayVecEnv(VecEnv):
         self.targets: FloatArray = np.tile(self._point(target), (n, 1))
         self.raw: NDArray[np.float64] = np.zeros((n, self.obs_dim))
         self.states: FloatArray = np.zeros((n, self.state_dim))
-        self.steps = np.zeros(n, dtype=np.int64)
         self.replay_ok = np.zeros(n, dtype=bool)
-        self._actions: NDArray[Any] | None = None
-        self._reset_seed: list[int | None] = [None] * n
-        super().__init__(n, _target_space(space, self.state_dim, bounds), envs[0].action_space)
+        super().__init__(
+            n,
+            _target_space(space, self.state_dim, bounds),
+            envs[0].action_space,
+            task=task,
+            max_episode_steps=max_episode_steps,
+        )
         if seed is not None:
             self.seed(seed)
 
@@ -143,8 +142,7 @@ class GymReplayVecEnv(VecEnv):
         return self.observations()
 
     # -- starting: reset, then replay the prefix ----------------------------------------------
-    def _reset_env(self, k: int) -> None:
-        seed, self._reset_seed[k] = self._reset_seed[k], None
+    def _reset_env(self, k: int, seed: int | None) -> None:
         obs, _ = self.envs[k].reset(seed=seed)
         self._set(k, obs)
         self.steps[k] = 0
@@ -152,57 +150,38 @@ class GymReplayVecEnv(VecEnv):
     def _run_prefix(self, idx: list[int]) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
         """Run the prefix path policy in the envs ``idx`` (just reset); returns whether each
         reached the prefix's last target and how many steps it took."""
-        m = len(idx)
-        k_edges = len(self.prefix)
-        ok = np.zeros(m, dtype=bool)
-        used = np.zeros(m, dtype=np.int64)
-        if k_edges == 0:
-            ok[:] = True
-            return ok, used
-        seg = np.zeros(m, dtype=np.int64)
-        seg_t = np.zeros(m, dtype=np.int64)
-        alive = np.ones(m, dtype=bool)
-        tps = np.array([p.target_point for p in self.prefix], dtype=np.float64)
-        while alive.any():
-            x = self.states[idx]
-            for _ in range(k_edges):  # hand over while the state is in the current target
-                moved = np.zeros(m, dtype=bool)
-                for i, p in enumerate(self.prefix):
-                    sel = alive & (seg == i)
-                    if sel.any():
-                        moved |= sel & p.target.contains(x)
-                seg += moved
-                seg_t[moved] = 0
-                fin = alive & (seg >= k_edges)
-                ok |= fin
-                alive &= ~fin
-                if not moved.any():
-                    break
-            for i, p in enumerate(self.prefix):
-                sel = alive & (seg == i)
-                if sel.any():
-                    alive &= ~(sel & (~p.safe.contains(x) | (seg_t >= p.horizon)))
-            if not alive.any():
+        p = self.prefix
+        follow = PathFollower(
+            [e.target for e in p], [e.safe for e in p], [e.horizon for e in p], len(idx)
+        )
+        used = np.zeros(len(idx), dtype=np.int64)
+        tps = np.array([e.target_point for e in p], dtype=np.float64).reshape(
+            len(p), self.state_dim
+        )
+        while True:
+            follow.observe(self.states[idx])
+            if not follow.alive.any():
                 break
-            live = np.flatnonzero(alive)
+            live = np.flatnonzero(follow.alive)
             rows = [idx[j] for j in live]
-            obs = self._obs(rows, tps[seg[live]])
+            obs = self._obs(rows, tps[follow.segment[live]])
             acts: list[Any] = [None] * len(live)
-            for i, p in enumerate(self.prefix):
-                sel = seg[live] == i
+            for i, e in enumerate(p):
+                sel = follow.segment[live] == i
                 if sel.any():
-                    a = p.policy.act(obs[sel], p.deterministic)
+                    a = e.policy.act(obs[sel], e.deterministic)
                     for pos, act in zip(np.flatnonzero(sel).tolist(), a, strict=True):
                         acts[pos] = act
+            over = np.zeros(len(idx), dtype=bool)
             for pos, j in enumerate(live.tolist()):
                 k = idx[j]
                 o, _r, term, trunc, _info = self.envs[k].step(self._clip(acts[pos]))
                 self._set(k, o)
                 used[j] += 1
-                if term or trunc:  # the environment's episode is over: nothing to hand over
-                    alive[j] = False
-            seg_t[alive] += 1
-        return ok, used
+                over[j] = term or trunc  # the environment's episode is over: nothing to hand over
+            follow.stop(over)
+            follow.tick()
+        return follow.completed, used
 
     def _clip(self, action: Any) -> Any:
         space = self.action_space
@@ -212,15 +191,18 @@ class GymReplayVecEnv(VecEnv):
             )
         return action
 
-    def _start(self, idx: list[int]) -> list[dict[str, Any]]:
+    def _start(
+        self, idx: list[int], seeds: list[int | None], options: list[dict[str, Any]]
+    ) -> list[dict[str, Any]]:
         """Reset the envs ``idx`` and replay the prefix; an env whose prefix fails is reset and
         replayed again, at most ``max_replays`` attempts in all, then starts where its last
-        attempt ended (``ok`` False)."""
+        attempt ended (``ok`` False). Only the first attempt uses the env's seed."""
         info: dict[int, dict[str, Any]] = {k: {"ok": False, "attempts": 0, "steps": 0} for k in idx}
+        seed_of = dict(zip(idx, seeds, strict=True))
         pending = list(idx)
         while pending:
             for k in pending:
-                self._reset_env(k)
+                self._reset_env(k, seed_of.pop(k, None))
                 info[k]["attempts"] += 1
             ok, used = self._run_prefix(pending)
             for k, good, u in zip(pending, ok.tolist(), used.tolist(), strict=True):
@@ -232,70 +214,30 @@ class GymReplayVecEnv(VecEnv):
                 if not good and info[k]["attempts"] < self.max_replays
             ]
         for k in idx:
-            self.steps[k] = 0
             self.replay_ok[k] = info[k]["ok"]
             if self.record is not None:
                 last = self.prefix[-1].edge if self.prefix else None
                 self.record.append((last, bool(info[k]["ok"]), self.states[k].copy()))
-        return [info[k] for k in idx]
+        return [{"replay": info[k], "state": self.states[k].copy()} for k in idx]
 
-    # -- VecEnv -------------------------------------------------------------------------------
-    def reset(self) -> ObsArray:
-        for k in range(self.num_envs):
-            if self._seeds[k] is not None:
-                self._reset_seed[k] = self._seeds[k]
-        idx = list(range(self.num_envs))
-        for k, inf in zip(idx, self._start(idx), strict=True):
-            self.reset_infos[k] = {"replay": inf, "state": self.states[k].copy()}
-        self._reset_seeds()
-        self._reset_options()
-        return self.observations()
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions)
-
-    def step_wait(self) -> VecEnvStepReturn:
-        if self._actions is None:
-            raise LearnError("step_wait called without step_async")
-        acts, self._actions = self._actions, None
+    # -- EdgeVecEnv -------------------------------------------------------------------------
+    def _move(self, actions: NDArray[Any]) -> Moved:
         n = self.num_envs
-        prev = self.states.copy()
-        env_term = np.zeros(n, dtype=bool)
-        env_trunc = np.zeros(n, dtype=bool)
+        term = np.zeros(n, dtype=bool)
+        trunc = np.zeros(n, dtype=bool)
         infos: list[dict[str, Any]] = []
         for k in range(n):
-            o, _r, term, trunc, info = self.envs[k].step(self._clip(acts[k]))
+            o, _r, t, tr, info = self.envs[k].step(self._clip(actions[k]))
             self._set(k, o)
-            env_term[k], env_trunc[k] = bool(term), bool(trunc)
+            term[k], trunc[k] = bool(t), bool(tr)
             infos.append(dict(info))
-        if self.task is not None:
-            rew, term_t = self.task(prev, self.states.copy())
-            rew = np.asarray(rew, dtype=np.float64).reshape(n)
-            term_t = np.asarray(term_t, dtype=bool).reshape(n)
-        else:
-            rew, term_t = np.zeros(n), np.zeros(n, dtype=bool)
-        self.steps += 1
-        ended: NDArray[np.bool_] = term_t | env_term
-        cut: NDArray[np.bool_] = ((self.steps >= self.max_episode_steps) | env_trunc) & ~ended
-        dones: NDArray[np.bool_] = ended | cut
-        done_idx = np.flatnonzero(dones).tolist()
-        if done_idx:
-            term_obs = self.observations()
-            for k in done_idx:
-                infos[k]["terminal_observation"] = term_obs[k]
-                infos[k]["TimeLimit.truncated"] = bool(cut[k])
-            for k, inf in zip(done_idx, self._start(done_idx), strict=True):
-                infos[k]["replay"] = inf
-                self.reset_infos[k] = {"replay": inf, "state": self.states[k].copy()}
-        return self.observations(), rew.astype(np.float32), dones, infos
+        return self.states.copy(), term, trunc, infos
 
     def close(self) -> None:
         for env in self.envs:
             env.close()
 
-    def _idx(self, indices: VecEnvIndices) -> list[int]:
-        return list(self._get_indices(indices))
-
+    # -- SB3 plumbing: these envs are real Gymnasium envs ----------------------------------------
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return [getattr(self.envs[k], attr_name) for k in self._idx(indices)]
 
@@ -329,9 +271,6 @@ class GymReplayVecEnv(VecEnv):
                 env = env.env
             out.append(found)
         return out
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None for _ in range(self.num_envs)]
 
 
 class GymReplayFactory(FactoryBase):

@@ -1,4 +1,5 @@
-"""Array and callback types shared by every environment of the package (numpy only)."""
+"""Array and callback types shared by every environment of the package (numpy only), and the
+one check of a task hook's output."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
+
+from envs.errors import EnvError
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -26,3 +29,16 @@ class TaskFn(Protocol):
         self, prev_states: FloatArray, states: FloatArray, /
     ) -> tuple[FloatArray, BoolArray]:
         ...
+
+
+def check_task_output(out: object, n: int) -> tuple[FloatArray, BoolArray]:
+    """Validate and normalise a task's ``(reward, terminated)``."""
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise EnvError("a task must return a (reward, terminated) pair")
+    rew = np.asarray(out[0], dtype=np.float64).reshape(-1)
+    term = np.asarray(out[1], dtype=bool).reshape(-1)
+    if rew.shape != (n,) or term.shape != (n,):
+        raise EnvError(f"task returned shapes {rew.shape}, {term.shape}; expected ({n},)")
+    if not np.all(np.isfinite(rew)):
+        raise EnvError("task returned a NaN or infinite reward")
+    return rew, term

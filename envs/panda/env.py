@@ -33,9 +33,8 @@ import pybullet_data
 from numpy.typing import NDArray
 
 from envs.errors import EnvError
-from envs.rooms.task import check_task_output
 from envs.scenarios.specs import avoided, boxes_of, packaged_spec
-from envs.types import FloatArray, Sampler, TaskFn
+from envs.types import FloatArray, Sampler, TaskFn, check_task_output
 from spectrl.formula import format_formula
 
 Box3 = tuple[tuple[float, float, float], tuple[float, float, float]]

@@ -15,20 +15,17 @@ envs reset automatically, with ``infos[k]["terminal_observation"]`` and
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 from numpy.typing import NDArray
-from stable_baselines3.common.vec_env import VecEnv
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices
 
 from envs.errors import EnvError
 from envs.panda.env import PandaWallEnv
-from envs.rooms.task import check_task_output
-from envs.types import FloatArray, Sampler, TaskFn
+from envs.types import BoolArray, FloatArray, Sampler, TaskFn
+from envs.vecenv import EdgeVecEnv, Moved, ObsArray
 
 #: tries per reset when a sampled start is not reachable by the arm (sampler starts only)
 RESAMPLE_TRIES = 10
@@ -43,7 +40,7 @@ def _rows(name: str, value: object, n: int) -> FloatArray:
     return arr.copy()
 
 
-class PandaVecEnv(VecEnv):
+class PandaVecEnv(EdgeVecEnv):
     """``num_envs`` Panda-wall episodes on one arm (see the module docstring).
 
     ``starts``: a sampler ``(rng, n) -> (n, 3)`` (called with env ``k``'s generator at each of
@@ -66,23 +63,23 @@ class PandaVecEnv(VecEnv):
         n = int(num_envs)
         if n < 1:
             raise EnvError("num_envs must be >= 1")
-        if int(max_episode_steps) < 1:
-            raise EnvError("max_episode_steps must be >= 1")
         self._own_arm = arm is None
         self.arm = arm if arm is not None else PandaWallEnv()
-        self.task = task
-        self.max_episode_steps = int(max_episode_steps)
         self.start_source: Sampler | FloatArray = (
-            starts if callable(starts) else _rows("starts", starts, n))
+            starts if callable(starts) else _rows("starts", starts, n)
+        )
         self.targets: FloatArray = _rows("target", target, n)
         self._reset_targets = self.targets.copy()
         self.states: FloatArray = np.zeros((n, 3))
         self.joints: FloatArray = np.zeros((n, 7))
-        self.steps = np.zeros(n, dtype=np.int64)
         self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(n)]
-        self._actions: NDArray[np.float64] | None = None
-        self.render_mode = None
-        super().__init__(n, self.arm.observation_space, self.arm.action_space)
+        super().__init__(
+            n,
+            self.arm.observation_space,
+            self.arm.action_space,
+            task=task,
+            max_episode_steps=max_episode_steps,
+        )
         if seed is not None:
             self.seed(seed)
 
@@ -111,80 +108,41 @@ class PandaVecEnv(VecEnv):
         self.steps[k] = 0
         self._store(k)
 
-    def _obs(self) -> NDArray[np.float32]:
-        return np.concatenate([self.states, self.targets], axis=1).astype(np.float32)
-
-    # -- VecEnv API -------------------------------------------------------------------------
-    def reset(self) -> NDArray[np.float32]:
-        for k in range(self.num_envs):
-            if self._seeds[k] is not None:
-                self._rngs[k] = seeding.np_random(self._seeds[k])[0]
+    # -- EdgeVecEnv -------------------------------------------------------------------------
+    def _start(
+        self, idx: list[int], seeds: list[int | None], options: list[dict[str, Any]]
+    ) -> list[dict[str, Any]]:
+        out = []
+        for k, seed in zip(idx, seeds, strict=True):
+            if seed is not None:
+                self._rngs[k] = seeding.np_random(seed)[0]
             self._reset_one(k)
-            self.reset_infos[k] = {"state": self.states[k].copy()}
-        self._reset_seeds()
-        self._reset_options()
-        return self._obs()
+            out.append({"state": self.states[k].copy()})
+        return out
+
+    def observations(self) -> ObsArray:
+        return np.concatenate([self.states, self.targets], axis=1).astype(np.float32)
 
     def set_targets(self, targets: object) -> None:
         """Change the current targets of all envs now (``(3,)`` or ``(num_envs, 3)``)."""
         self.targets = _rows("targets", targets, self.num_envs)
 
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 3)
+    def _prepare(self, actions: np.ndarray) -> NDArray[np.float64]:
+        return np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 3)
 
-    def step_wait(self) -> VecEnvStepReturn:
-        if self._actions is None:
-            raise EnvError("step_wait called without step_async")
-        prev = self.states.copy()
+    def _move(self, actions: NDArray[Any]) -> Moved:
         for k in range(self.num_envs):
             self._load(k)
-            self.arm.step(self._actions[k])
+            self.arm.step(actions[k])
             self._store(k)
-        self._actions = None
-        n = self.num_envs
-        if self.task is not None:
-            rew, term = check_task_output(self.task(prev, self.states.copy()), n)
-        else:
-            rew, term = np.zeros(n), np.zeros(n, dtype=bool)
-        self.steps += 1
-        trunc = (self.steps >= self.max_episode_steps) & ~term
-        dones = term | trunc
-        infos: list[dict[str, Any]] = [{} for _ in range(n)]
-        if np.any(dones):
-            term_obs = self._obs()
-            for k in np.flatnonzero(dones).tolist():
-                infos[k]["terminal_observation"] = term_obs[k]
-                infos[k]["TimeLimit.truncated"] = bool(trunc[k])
-                self._reset_one(k)
-        return self._obs(), rew.astype(np.float32), dones, infos
+        no: BoolArray = np.zeros(self.num_envs, dtype=bool)
+        return self.states.copy(), no, no, [{} for _ in range(self.num_envs)]
 
     def close(self) -> None:
         if self._own_arm:
             self.arm.close()
 
-    # -- SB3 plumbing -----------------------------------------------------------------------
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        idx = list(self._get_indices(indices))
-        if attr_name == "state":
-            return [self.states[k].copy() for k in idx]
         if attr_name == "target":
-            return [self.targets[k].copy() for k in idx]
-        return [getattr(self, attr_name) for _ in idx]
-
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        setattr(self, attr_name, value)
-
-    def env_method(
-        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
-        **method_kwargs: Any,
-    ) -> list[Any]:
-        method = getattr(self, method_name)
-        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
-
-    def env_is_wrapped(
-        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
-    ) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None for _ in range(self.num_envs)]
+            return [self.targets[k].copy() for k in self._idx(indices)]
+        return super().get_attr(attr_name, indices)

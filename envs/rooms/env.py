@@ -11,8 +11,7 @@ from numpy.typing import NDArray
 from envs.errors import EnvError
 from envs.rooms.dynamics import is_free, observations, step_states_blocked
 from envs.rooms.layout import RoomsLayout
-from envs.rooms.task import check_task_output
-from envs.types import FloatArray, Sampler, TaskFn
+from envs.types import FloatArray, Sampler, TaskFn, check_task_output
 
 #: Where episodes start (or which target they get): None = the layout's default; a ``(2,)``
 #: point; for the batched env also an ``(num_envs, 2)`` array (row k for env k); or a sampler

@@ -19,19 +19,6 @@ from envs.errors import EnvError
 from envs.types import BoolArray, Box, FloatArray, Sampler
 
 
-def check_task_output(out: object, n: int) -> tuple[FloatArray, BoolArray]:
-    """Validate and normalise a task's ``(reward, terminated)``."""
-    if not (isinstance(out, tuple) and len(out) == 2):
-        raise EnvError("a task must return a (reward, terminated) pair")
-    rew = np.asarray(out[0], dtype=np.float64).reshape(-1)
-    term = np.asarray(out[1], dtype=bool).reshape(-1)
-    if rew.shape != (n,) or term.shape != (n,):
-        raise EnvError(f"task returned shapes {rew.shape}, {term.shape}; expected ({n},)")
-    if not np.all(np.isfinite(rew)):
-        raise EnvError("task returned a NaN or infinite reward")
-    return rew, term
-
-
 def _boxes_array(boxes: Sequence[Box]) -> tuple[FloatArray, FloatArray]:
     lo = np.asarray([b[0] for b in boxes], dtype=np.float64).reshape(len(boxes), -1)
     hi = np.asarray([b[1] for b in boxes], dtype=np.float64).reshape(len(boxes), -1)

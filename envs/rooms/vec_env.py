@@ -7,15 +7,12 @@ each env owns its own generator, used only when that env resets.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 from numpy.typing import NDArray
-from stable_baselines3.common.vec_env import VecEnv
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices
 
 from envs.errors import EnvError
 from envs.rooms.dynamics import observations, step_states_blocked
@@ -30,20 +27,19 @@ from envs.rooms.env import (
     observation_space,
 )
 from envs.rooms.layout import RoomsLayout
-from envs.rooms.task import check_task_output
-from envs.types import FloatArray, TaskFn
+from envs.types import BoolArray, FloatArray, TaskFn
+from envs.vecenv import EdgeVecEnv, Moved, ObsArray
 
 
-class RoomsVecEnv(VecEnv):
+class RoomsVecEnv(EdgeVecEnv):
     """``num_envs`` rooms environments stepped together.
 
     ``start``/``target``: a :data:`envs.rooms.env.PointSource` -- None (layout default), a
     ``(2,)`` point, a ``(num_envs, 2)`` array (row k for env k) or a sampler ``(rng, n) -> (n, 2)``
     called with env k's generator at each of its resets. ``task``: vectorised reward/termination
-    (:class:`envs.rooms.task.TaskFn`) called once per step on all envs. Episodes are truncated
-    after ``max_episode_steps`` (default ``layout.horizon``). Done envs reset automatically; their
-    last observation is in ``infos[k]["terminal_observation"]`` and ``infos[k]
-    ["TimeLimit.truncated"]`` says whether the episode was cut by the horizon (SB3 conventions).
+    (:class:`envs.types.TaskFn`) called once per step on all envs. Episodes are truncated
+    after ``max_episode_steps`` (default ``layout.horizon``); resets follow
+    :class:`envs.vecenv.EdgeVecEnv` (SB3 conventions).
     """
 
     def __init__(
@@ -63,20 +59,15 @@ class RoomsVecEnv(VecEnv):
             raise EnvError("num_envs must be >= 1")
         n = int(num_envs)
         self.layout = layout
-        self.task = task
-        self.render_mode = None
-        self.max_episode_steps = int(layout.horizon if max_episode_steps is None
-                                     else max_episode_steps)
-        if self.max_episode_steps < 1:
-            raise EnvError("max_episode_steps must be >= 1")
         self.start_source = check_point_source("start", start, n)
         self.target_source = check_point_source("target", target, n)
         self.states: FloatArray = np.tile(np.asarray(layout.start_point, np.float64), (n, 1))
         self.targets: FloatArray = np.tile(np.asarray(layout.target_point, np.float64), (n, 1))
-        self.steps = np.zeros(n, dtype=np.int64)
         self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(n)]
-        self._actions: NDArray[np.float64] | None = None
-        super().__init__(n, observation_space(layout), action_space())
+        horizon = layout.horizon if max_episode_steps is None else max_episode_steps
+        super().__init__(
+            n, observation_space(layout), action_space(), task=task, max_episode_steps=horizon
+        )
         if seed is not None:
             self.seed(seed)
 
@@ -103,7 +94,18 @@ class RoomsVecEnv(VecEnv):
     def set_task(self, task: TaskFn | None) -> None:
         self.task = task
 
-    # -- resets -----------------------------------------------------------------------------
+    # -- EdgeVecEnv -------------------------------------------------------------------------
+    def _start(
+        self, idx: list[int], seeds: list[int | None], options: list[dict[str, Any]]
+    ) -> list[dict[str, Any]]:
+        out = []
+        for k, seed, opts in zip(idx, seeds, options, strict=True):
+            if seed is not None:
+                self._rngs[k] = seeding.np_random(seed)[0]
+            self._reset_one(k, opts)
+            out.append({"state": self.states[k].copy()})
+        return out
+
     def _reset_one(self, k: int, options: dict[str, Any]) -> None:
         unknown = set(options) - {"state", "target"}
         if unknown:
@@ -123,63 +125,23 @@ class RoomsVecEnv(VecEnv):
         self.targets[k] = target
         self.steps[k] = 0
 
-    def reset(self) -> NDArray[np.float32]:
-        for k in range(self.num_envs):
-            if self._seeds[k] is not None:
-                self._rngs[k] = seeding.np_random(self._seeds[k])[0]
-            self._reset_one(k, self._options[k] or {})
-            self.reset_infos[k] = {"state": self.states[k].copy()}
-        self._reset_seeds()
-        self._reset_options()
+    def _prepare(self, actions: np.ndarray) -> NDArray[np.float64]:
+        act = np.asarray(actions, dtype=np.float64)
+        return act if act.shape == (self.num_envs, 2) else act.reshape(self.num_envs, 2)
+
+    def _move(self, actions: NDArray[Any]) -> Moved:
+        nxt, _blocked = step_states_blocked(self.layout, self.states, actions)
+        no: BoolArray = np.zeros(self.num_envs, dtype=bool)
+        return nxt, no, no, [{} for _ in range(self.num_envs)]
+
+    def observations(self) -> ObsArray:
         return observations(self.states, self.targets)
 
-    # -- stepping ---------------------------------------------------------------------------
-    def step_async(self, actions: np.ndarray) -> None:
-        act = np.asarray(actions, dtype=np.float64)
-        if act.shape != (self.num_envs, 2):
-            act = act.reshape(self.num_envs, 2)
-        self._actions = act
-
-    def step_wait(self) -> VecEnvStepReturn:
-        if self._actions is None:
-            raise EnvError("step_wait called without step_async")
-        prev = self.states
-        nxt, _blocked = step_states_blocked(self.layout, prev, self._actions)
-        self._actions = None
-        n = self.num_envs
-        if self.task is not None:
-            rew, term = check_task_output(self.task(prev, nxt), n)
-        else:
-            rew, term = np.zeros(n), np.zeros(n, dtype=bool)
-        self.states = nxt
-        self.steps += 1
-        trunc = (self.steps >= self.max_episode_steps) & ~term
-        dones = term | trunc
-        infos: list[dict[str, Any]] = [{} for _ in range(n)]
-        if np.any(dones):
-            term_obs = observations(nxt, self.targets)
-            for k in np.flatnonzero(dones).tolist():
-                infos[k]["terminal_observation"] = term_obs[k]
-                infos[k]["TimeLimit.truncated"] = bool(trunc[k])
-                self._reset_one(k, {})
-        obs = observations(self.states, self.targets)
-        return obs, rew.astype(np.float32), dones, infos
-
-    def close(self) -> None:
-        return None
-
     # -- SB3 plumbing -----------------------------------------------------------------------
-    def _idx(self, indices: VecEnvIndices) -> list[int]:
-        return list(self._get_indices(indices))
-
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        idx = self._idx(indices)
-        if attr_name == "state":
-            return [self.states[k].copy() for k in idx]
         if attr_name == "target":
-            return [self.targets[k].copy() for k in idx]
-        value = getattr(self, attr_name)
-        return [value for _ in idx]
+            return [self.targets[k].copy() for k in self._idx(indices)]
+        return super().get_attr(attr_name, indices)
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         idx = self._idx(indices)
@@ -193,22 +155,3 @@ class RoomsVecEnv(VecEnv):
                 (self.states if attr_name == "state" else self.targets)[k] = arr
             return
         setattr(self, attr_name, value)
-
-    def env_method(
-        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
-        **method_kwargs: Any,
-    ) -> list[Any]:
-        method = getattr(self, method_name)
-        return [method(*method_args, **method_kwargs) for _ in self._idx(indices)]
-
-    def env_is_wrapped(
-        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
-    ) -> list[bool]:
-        return [False for _ in self._idx(indices)]
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None for _ in range(self.num_envs)]
-
-    def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        """Env k gets seed ``seed + k`` at the next :meth:`reset` (SB3 convention)."""
-        return super().seed(seed)

@@ -14,6 +14,7 @@ from refine.learn.rollouts import BatchPolicy
 from refine.learn.stats import wilson_interval
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey, satisfies
+from spectrl.pathfollow import PathFollower
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,56 +75,27 @@ def run_path(
         n, task=None, starts=starts, target=tps[0], seed=seed, max_episode_steps=total + 1
     )
     targets = [graph.vertices[e[1]] for e in edges]
-    safes = [graph.edges[e] for e in edges]
-    seg = np.zeros(n, dtype=np.int64)
-    seg_t = np.zeros(n, dtype=np.int64)
-    alive = np.ones(n, dtype=bool)
-    completed = np.zeros(n, dtype=bool)
+    follow = PathFollower(targets, [graph.edges[e] for e in edges], [edge_horizon] * k, n)
     end = np.full(n, total, dtype=np.int64)
     S = np.empty((total + 1, n, starts.shape[1]))
     try:
         venv.reset()
         S[0] = factory.states(venv)
         for t in range(total + 1):
-            x = S[t]
-            # hand over while the current state is in the current target
-            for _ in range(k):
-                moved = np.zeros(n, dtype=bool)
-                for i in range(k):
-                    m = alive & (seg == i)
-                    if m.any():
-                        hit = m & targets[i].contains(x)
-                        moved |= hit
-                seg = seg + moved
-                seg_t[moved] = 0
-                fin = alive & (seg >= k)
-                completed |= fin
-                end[fin] = t
-                alive &= ~fin
-                if not moved.any():
-                    break
-            for i in range(k):
-                m = alive & (seg == i)
-                if m.any():
-                    bad = m & ~safes[i].contains(x)
-                    end[bad] = t
-                    alive &= ~bad
-            over = alive & (seg_t >= edge_horizon)
-            end[over] = t
-            alive &= ~over
-            if not alive.any() or t == total:
+            end[follow.observe(S[t])] = t
+            if not follow.alive.any() or t == total:
                 break
-            obs = factory.set_targets(venv, tps[np.minimum(seg, k - 1)])
+            obs = factory.set_targets(venv, tps[np.minimum(follow.segment, k - 1)])
             act = np.zeros((n, *np.shape(venv.action_space.sample())), dtype=np.float32)
             for i, e in enumerate(edges):
-                m = alive & (seg == i)
+                m = follow.on(i)
                 if m.any():
                     act[m] = policies[e].act(obs[m], deterministic)
             venv.step(act)
             S[t + 1] = factory.states(venv)
-            seg_t += 1
+            follow.tick()
     finally:
         venv.close()
     trajs = tuple(np.array(S[: int(end[j]) + 1, j]) for j in range(n))
     sat = np.array([satisfies(graph, z) for z in trajs], dtype=bool)
-    return PathRollouts(tuple(path), trajs, sat, completed)
+    return PathRollouts(tuple(path), trajs, sat, follow.completed.copy())

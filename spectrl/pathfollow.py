@@ -1,0 +1,93 @@
+"""The hand-over state machine of a path policy, written once.
+
+A path ``u0 → u1 → … → uk`` is followed edge by edge: a run on edge ``i`` hands over to edge
+``i + 1`` at the first state in ``β(u_{i+1})`` (possibly several edges at one state, the
+"completion" reading of :mod:`spectrl.semantics`), fails when a state leaves the current
+edge's safe set first, and times out after the edge's horizon. Both the end-to-end evaluation
+of a path policy and the environments that replay a prefix path policy use this machine, so
+they agree on when an edge is done.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from spectrl.errors import LearnError
+from spectrl.regions import Region
+
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+
+class PathFollower:
+    """``n`` runs following the edges ``targets[i]``/``safes[i]``/``horizons[i]``.
+
+    ``segment[j]`` is the edge run ``j`` is on (``k`` once complete), ``seg_steps[j]`` the
+    steps it has spent on it; ``alive``/``completed`` say whether it is still following and
+    whether it finished the path.
+    """
+
+    def __init__(
+        self,
+        targets: Sequence[Region],
+        safes: Sequence[Region],
+        horizons: Sequence[int],
+        n: int,
+    ) -> None:
+        if not (len(targets) == len(safes) == len(horizons)):
+            raise LearnError("a path needs one target, safe set and horizon per edge")
+        self.targets = list(targets)
+        self.safes = list(safes)
+        self.horizons = np.asarray(horizons, dtype=np.int64)
+        self.k = len(self.targets)
+        self.segment: IntArray = np.zeros(n, dtype=np.int64)
+        self.seg_steps: IntArray = np.zeros(n, dtype=np.int64)
+        self.alive: BoolArray = np.ones(n, dtype=bool)
+        self.completed: BoolArray = np.zeros(n, dtype=bool)
+        if self.k == 0:  # the empty path is complete before it starts
+            self.alive[:] = False
+            self.completed[:] = True
+
+    def on(self, i: int) -> BoolArray:
+        """The live runs on edge ``i``."""
+        out: BoolArray = self.alive & (self.segment == i)
+        return out
+
+    def observe(self, states: NDArray[np.float64]) -> BoolArray:
+        """Advance on the current states (one row per run): hand over while a state is in the
+        current edge's target, then end the runs outside their edge's safe set or past its
+        horizon. Returns the runs that ended (completed or failed) at this call."""
+        before = self.alive.copy()
+        if self.k == 0:
+            return np.zeros(len(self.alive), dtype=bool)
+        for _ in range(self.k):
+            moved = np.zeros(len(self.alive), dtype=bool)
+            for i in range(self.k):
+                m = self.on(i)
+                if m.any():
+                    moved |= m & self.targets[i].contains(states)
+            self.segment += moved
+            self.seg_steps[moved] = 0
+            fin = self.alive & (self.segment >= self.k)
+            self.completed |= fin
+            self.alive &= ~fin
+            if not moved.any():
+                break
+        for i in range(self.k):
+            m = self.on(i)
+            if m.any():
+                self.alive &= ~(m & ~self.safes[i].contains(states))
+        self.alive &= ~(self.seg_steps >= self.horizons[np.minimum(self.segment, self.k - 1)])
+        ended: BoolArray = before & ~self.alive
+        return ended
+
+    def stop(self, runs: BoolArray) -> None:
+        """End ``runs`` without completing (e.g. the environment ended their episode)."""
+        self.alive &= ~runs
+
+    def tick(self) -> None:
+        """One step passed for every live run."""
+        self.seg_steps[self.alive] += 1
