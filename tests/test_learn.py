@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 import envs
 from refine.learn import (
     EdgeTask,
+    EdgeTrainer,
     LearnConfig,
     PPOConfig,
     Session,
@@ -158,7 +159,9 @@ def test_learner_end_to_end(
         for z, sat in zip(res.end_to_end.trajectories, res.end_to_end.satisfied, strict=True):
             assert sat == satisfies(g, z)
     assert "init" in res.starts
-    assert any(p.name.startswith("events") for p in tmp_path.iterdir())  # type: ignore[attr-defined]
+    # one TensorBoard sub-run per trained edge, plus the learner's own scalars
+    runs = {p.parent.name for p in tmp_path.rglob("events*")}  # type: ignore[attr-defined]
+    assert {f"{a}-to-{b}" for a, b in res.rollouts} | {"learner"} <= runs
     summary = res.summary()
     assert summary["total_timesteps"] == res.total_timesteps
 
@@ -219,7 +222,7 @@ def test_give_up_on_a_dead_end(nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFacto
         s.set_starts("R02", start)
         s.train(e)
         assert s.timesteps[e] == expect and s.never_reached(e)
-        assert [t for t, _, _ in s.checks[e]] == list(range(256, expect + 1, 256))
+        assert [c.timesteps for c in s.trainers[e].checks] == list(range(256, expect + 1, 256))
     with pytest.raises(LearnError, match="give_up"):
         LearnConfig(give_up=0)
 
@@ -240,12 +243,12 @@ def test_keep_best_restores_the_best_check(
         def __init__(self, p: float) -> None:
             self.p_hat = p
 
-    def fake_evaluate(edge: object, n: int, salt: str = "") -> Fake:
+    def fake_evaluate(self: EdgeTrainer, n: int, salt: str = "") -> Fake:
         sd = s.policies[e].model.policy.state_dict()
         seen.append({k: v.clone() for k, v in sd.items()})
         return Fake(next(estimates))
 
-    monkeypatch.setattr(s, "evaluate", fake_evaluate)
+    monkeypatch.setattr(EdgeTrainer, "evaluate", fake_evaluate)
     s.train(e)
     assert len(seen) == 4
     final = s.policies[e].model.policy.state_dict()

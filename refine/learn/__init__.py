@@ -18,15 +18,20 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from envs.edge import EdgeEnvFactory
-from refine.learn.base import LearnConfig, Learner, LearnResult, Session, best_path, edge_seed
+from refine.learn.base import Learner
+from refine.learn.config import LearnConfig
 from refine.learn.dirl import DiRL
+from refine.learn.jobs import EdgeJob, evaluate
 from refine.learn.lsts import LSTS
 from refine.learn.path import PathRollouts, run_path
 from refine.learn.policy import EdgePolicy, load_policies, save_policies
 from refine.learn.ppo import FAST, PAPER, PPOConfig, get_config, set_threads
+from refine.learn.result import LearnResult, best_path, edge_seed
 from refine.learn.rollouts import EdgeRollouts, edge_outcome, make_rollouts, outcomes, run_edge
+from refine.learn.session import Session
 from refine.learn.stats import wilson_interval
 from refine.learn.task import EdgeTask, signed_distance, target_point
+from refine.learn.trainer import EdgeTrainer, TrainedEdge, train_edge
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey
 
@@ -68,18 +73,22 @@ __all__ = [
     "PAPER",
     "DiRL",
     "EdgeEnvFactory",
+    "EdgeJob",
     "EdgePolicy",
     "EdgeRollouts",
     "EdgeTask",
+    "EdgeTrainer",
     "LearnConfig",
     "LearnResult",
     "Learner",
     "PPOConfig",
     "PathRollouts",
     "Session",
+    "TrainedEdge",
     "best_path",
     "edge_outcome",
     "edge_seed",
+    "evaluate",
     "get_config",
     "get_learner",
     "learn",
@@ -92,5 +101,6 @@ __all__ = [
     "set_threads",
     "signed_distance",
     "target_point",
+    "train_edge",
     "wilson_interval",
 ]

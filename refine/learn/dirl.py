@@ -6,8 +6,9 @@ from __future__ import annotations
 import heapq
 import math
 
-from refine.learn.base import Learner, Session
+from refine.learn.base import Learner
 from refine.learn.policy import EdgePolicy
+from refine.learn.session import Session
 from spectrl.graph import EdgeKey
 
 

@@ -17,8 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from refine.learn.base import LearnConfig, Learner, Session, edge_seed
+from refine.learn.base import Learner
+from refine.learn.config import LearnConfig
 from refine.learn.policy import EdgePolicy
+from refine.learn.result import edge_seed
+from refine.learn.session import Session
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
 

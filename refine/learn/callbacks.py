@@ -1,0 +1,203 @@
+"""Training callbacks in stable-baselines3's style: the stopping rules, keep-best, TensorBoard and
+progress of one edge's training, each a small object instead of a branch in the trainer.
+
+An :class:`~refine.learn.trainer.EdgeTrainer` trains in chunks of ``eval_every`` timesteps and
+checks the edge after each chunk (``n_check`` rollouts). Every callback sees every check;
+training stops after the first check at which any callback's :meth:`TrainCallback.on_check`
+returns False (all of them are still called, so their books stay complete).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from refine.learn.config import LearnConfig
+
+if TYPE_CHECKING:
+    from refine.learn.trainer import EdgeTrainer
+
+#: a check must beat the best earlier one by this much to count as an improvement
+MIN_DELTA = 0.01
+
+
+@dataclass(frozen=True)
+class Check:
+    """One check of an edge: its policy's timesteps, the check estimate and how many training
+    episodes had reached the target so far."""
+
+    timesteps: int
+    p_hat: float
+    train_hits: int
+
+
+class TrainCallback:
+    """Base class (SB3's ``BaseCallback`` shape): ``init_callback`` binds the trainer, then
+    ``on_training_start``, ``on_check`` after every chunk, ``on_training_end``."""
+
+    trainer: EdgeTrainer
+
+    def init_callback(self, trainer: EdgeTrainer) -> None:
+        self.trainer = trainer
+
+    def on_training_start(self) -> None:
+        return None
+
+    def on_check(self, check: Check) -> bool:
+        """Whether training should go on."""
+        return True
+
+    def on_training_end(self) -> None:
+        return None
+
+
+class CallbackList(TrainCallback):
+    def __init__(self, callbacks: Sequence[TrainCallback]) -> None:
+        self.callbacks = list(callbacks)
+
+    def init_callback(self, trainer: EdgeTrainer) -> None:
+        super().init_callback(trainer)
+        for c in self.callbacks:
+            c.init_callback(trainer)
+
+    def on_training_start(self) -> None:
+        for c in self.callbacks:
+            c.on_training_start()
+
+    def on_check(self, check: Check) -> bool:
+        go = [c.on_check(check) for c in self.callbacks]
+        return all(go)
+
+    def on_training_end(self) -> None:
+        for c in self.callbacks:
+            c.on_training_end()
+
+
+class StopOnEstimate(TrainCallback):
+    """Stop once a check estimate reaches ``stop_at``."""
+
+    def __init__(self, stop_at: float) -> None:
+        self.stop_at = stop_at
+
+    def on_check(self, check: Check) -> bool:
+        return check.p_hat < self.stop_at
+
+
+class _Best(TrainCallback):
+    """Tracks the best check so far and the checks since it last improved by ``MIN_DELTA``."""
+
+    def on_training_start(self) -> None:
+        self.best = -1.0
+        self.stale = 0
+
+    def on_check(self, check: Check) -> bool:
+        if check.p_hat > self.best + MIN_DELTA:
+            self.best, self.stale = check.p_hat, 0
+            self.improved(check)
+        else:
+            self.stale += 1
+        return True
+
+    def improved(self, check: Check) -> None:
+        return None
+
+
+class StopOnPlateau(_Best):
+    """Stop after ``patience`` checks without improving the best estimate."""
+
+    def __init__(self, patience: int) -> None:
+        self.patience = patience
+
+    def on_check(self, check: Check) -> bool:
+        super().on_check(check)
+        return self.stale < self.patience
+
+
+class StopWhenNeverReached(TrainCallback):
+    """Stop once ``give_up`` timesteps have passed without the target ever being reached (see
+    :class:`~refine.learn.config.LearnConfig`)."""
+
+    def __init__(self, give_up: int) -> None:
+        self.give_up = give_up
+
+    def on_check(self, check: Check) -> bool:
+        return not (self.trainer.timesteps >= self.give_up and self.trainer.never_reached())
+
+
+class StopAtBudget(TrainCallback):
+    """Stop once the edge has had ``timesteps``."""
+
+    def __init__(self, timesteps: int) -> None:
+        self.timesteps = timesteps
+
+    def on_check(self, check: Check) -> bool:
+        return self.trainer.timesteps < self.timesteps
+
+
+class KeepBest(_Best):
+    """Remember the parameters of the best check; if training ends below it (patience, budget),
+    restore them (a small-batch PPO's policy can swing between checks)."""
+
+    def on_training_start(self) -> None:
+        super().on_training_start()
+        self.params: dict[str, Any] | None = None
+        self.last = -1.0
+
+    def improved(self, check: Check) -> None:
+        sd = self.trainer.policy.model.policy.state_dict()
+        self.params = {k: v.detach().clone() for k, v in sd.items()}
+
+    def on_check(self, check: Check) -> bool:
+        self.last = check.p_hat
+        return super().on_check(check)
+
+    def on_training_end(self) -> None:
+        if self.params is not None and self.last < self.best:
+            self.trainer.policy.model.policy.load_state_dict(self.params)
+
+
+class TensorBoardChecks(TrainCallback):
+    """Each check's estimate as ``check`` in the edge's own TensorBoard writer, over the edge's
+    timesteps."""
+
+    def __init__(self, writer: Any) -> None:
+        self.writer = writer
+
+    def on_check(self, check: Check) -> bool:
+        self.writer.add_scalar("check", check.p_hat, check.timesteps)
+        return True
+
+
+class Progress(TrainCallback):
+    """Advance a tqdm bar by the timesteps of every chunk."""
+
+    def __init__(self, bar: Any) -> None:
+        self.bar = bar
+        self.seen = 0
+
+    def on_training_start(self) -> None:
+        self.seen = self.trainer.timesteps
+
+    def on_check(self, check: Check) -> bool:
+        self.bar.update(check.timesteps - self.seen)
+        self.seen = check.timesteps
+        a, b = self.trainer.job.edge
+        self.bar.set_postfix_str(f"{a}->{b} check {check.p_hat:.2f}")
+        return True
+
+
+def stopping_rules(config: LearnConfig) -> list[TrainCallback]:
+    """The rules :class:`~refine.learn.config.LearnConfig` asks for, in the order they are
+    documented there."""
+    out: list[TrainCallback] = []
+    if config.stop_at is not None:
+        out.append(StopOnEstimate(config.stop_at))
+    if config.patience is not None:
+        out.append(StopOnPlateau(config.patience))
+    if config.give_up is not None:
+        out.append(StopWhenNeverReached(config.give_up))
+    out.append(StopAtBudget(config.edge_timesteps))
+    if config.keep_best:
+        out.append(KeepBest())
+    return out

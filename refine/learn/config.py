@@ -1,0 +1,91 @@
+"""The learners' settings (:class:`LearnConfig`): budgets, stopping rules, evaluation and reward
+shaping, shared by DiRL and LSTS."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from refine.learn.ppo import PPOConfig, get_config
+from spectrl.errors import LearnError
+
+
+@dataclass(frozen=True)
+class LearnConfig:
+    """Settings shared by the learners.
+
+    * ``ppo``: ``"fast"``, ``"paper"`` or a :class:`PPOConfig`.
+    * ``edge_timesteps``: the most training timesteps one edge gets.
+    * ``eval_every``/``n_check``/``stop_at``/``patience``: every ``eval_every`` timesteps the
+      edge is checked with ``n_check`` rollouts; training stops once the estimate reaches
+      ``stop_at`` (``None``: never early) or after ``patience`` checks without improving the best
+      estimate by 0.01 (``None``: no patience).
+    * ``give_up``: stop an edge once it has had this many timesteps without reaching its
+      target even once -- in no training episode and no check rollout (``None``: never). A
+      dead end (a target the edge cannot reach, such as DiRL's ``R02 -> R22``) then costs
+      ``give_up`` timesteps instead of ``patience + 1`` checks. The rule only fires while the
+      target has never been seen, but edges can be learned by reward shaping alone with no
+      training episode reaching the target: with ``fast32``, ``R20 -> R22`` first succeeded in a
+      check after 32k timesteps with zero training hits, so 24k cut it off on 4 of 5 seeds of
+      benchmarks/dirl_rooms.py; 48k (six checks of 8192) did not.
+    * ``keep_best``: when an edge stops below its best check estimate (patience, budget),
+      restore the parameters of the best check (the deterministic policy of a small-batch PPO
+      can swing between checks); the reported estimate is still a fresh ``n_eval`` evaluation.
+    * ``n_eval``: rollouts per edge for the reported estimate (the paper uses 1000);
+      ``n_path_eval``: end-to-end runs of the path policy (0: skip).
+    * ``edge_horizon``: steps per edge (default: the factory's horizon).
+    * ``deterministic``: evaluate with the policies' deterministic actions.
+    * reward shaping: ``reach_bonus``, ``unsafe_penalty``, ``progress_scale`` (see
+      :mod:`refine.learn.task`).
+    * ``progress``: a tqdm bar; ``log_dir``: TensorBoard scalars (per-edge success).
+    """
+
+    ppo: str | PPOConfig = "fast"
+    edge_timesteps: int = 100_000
+    eval_every: int = 8192
+    n_check: int = 200
+    stop_at: float | None = 0.98
+    patience: int | None = 8
+    give_up: int | None = 49_152
+    keep_best: bool = True
+    n_eval: int = 1000
+    n_path_eval: int = 1000
+    edge_horizon: int | None = None
+    deterministic: bool = True
+    reach_bonus: float = 10.0
+    unsafe_penalty: float = -10.0
+    progress_scale: float = 1.0
+    shaping: str = "region"
+    seed: int = 0
+    progress: bool = False
+    log_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        for key in ("edge_timesteps", "eval_every", "n_check", "n_eval"):
+            v = getattr(self, key)
+            if not isinstance(v, int) or v < 1:
+                raise LearnError(f"LearnConfig.{key} must be an integer >= 1, got {v!r}")
+        if not isinstance(self.n_path_eval, int) or self.n_path_eval < 0:
+            raise LearnError(f"LearnConfig.n_path_eval must be >= 0, got {self.n_path_eval!r}")
+        if self.edge_horizon is not None and self.edge_horizon < 1:
+            raise LearnError(f"LearnConfig.edge_horizon must be >= 1, got {self.edge_horizon}")
+        if self.stop_at is not None and not 0.0 < self.stop_at <= 1.0:
+            raise LearnError(f"LearnConfig.stop_at must be in (0, 1], got {self.stop_at}")
+        if self.give_up is not None and self.give_up < 1:
+            raise LearnError(f"LearnConfig.give_up must be >= 1, got {self.give_up}")
+        if self.patience is not None and self.patience < 1:
+            raise LearnError(f"LearnConfig.patience must be >= 1, got {self.patience}")
+        get_config(self.ppo)
+
+    @property
+    def ppo_config(self) -> PPOConfig:
+        return get_config(self.ppo)
+
+    def replace(self, **changes: Any) -> LearnConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_json(self) -> dict[str, Any]:
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["ppo"] = self.ppo_config.to_json()
+        return d

@@ -1,0 +1,86 @@
+"""One edge as a job: the plain data that training or evaluating an edge needs.
+
+An :class:`EdgeJob` names the edge, its reach-avoid task (target, safe set, observed target
+point, shaping), where its runs start (the environment's initial states, a pool of states
+reached at the source vertex, or -- for environments that cannot restore a state -- the prefix
+path policy to replay), the edge horizon and the learner's configuration with its seed.
+Everything in it can be pickled, so the same job runs in this process, in a worker pool or on a
+cluster; the environment factory is the only other input.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from envs.edge import EdgeEnvFactory, Prefix
+from envs.types import FloatArray, Sampler
+from refine.learn.config import LearnConfig
+from refine.learn.policy import EdgePolicy
+from refine.learn.result import edge_seed
+from refine.learn.rollouts import EdgeRollouts, run_edge
+from refine.learn.task import EdgeTask
+from spectrl.graph import EdgeKey
+
+
+@dataclass(frozen=True, eq=False)
+class EdgeJob:
+    """Train or evaluate ``edge``.
+
+    ``pool``: the start states of the edge's source (``None``: the environment's own initial
+    states, for edges out of the graph's source); ``prefix``: for a replaying factory, the path
+    policy to the source vertex, replayed before every run instead of drawing from ``pool``.
+    """
+
+    edge: EdgeKey
+    task: EdgeTask
+    config: LearnConfig
+    horizon: int
+    pool: FloatArray | None = None
+    prefix: Prefix | None = None
+
+    def seed(self, salt: str) -> int:
+        return edge_seed(self.config.seed, self.edge, salt)
+
+    def sampler(self, factory: EdgeEnvFactory) -> Sampler:
+        """Where training episodes start: uniform draws from the pool, or the environment's
+        initial states."""
+        if self.pool is None:
+            return factory.initial_states
+        pool = self.pool
+
+        def sample(rng: np.random.Generator, n: int) -> FloatArray:
+            out: FloatArray = pool[rng.integers(0, len(pool), size=n)]
+            return out
+
+        return sample
+
+    def eval_starts(self, factory: EdgeEnvFactory, n: int, salt: str) -> FloatArray:
+        rng = np.random.default_rng(self.seed(salt))
+        return np.asarray(self.sampler(factory)(rng, n), dtype=np.float64)
+
+
+def evaluate(
+    job: EdgeJob, factory: EdgeEnvFactory, policy: EdgePolicy, n: int, salt: str = "eval"
+) -> EdgeRollouts:
+    """``n`` rollouts of ``policy`` on the job's edge; ``salt`` picks the start draws and the
+    environment seeds (a check and the final estimate use different ones)."""
+    t = job.task
+    return run_edge(
+        factory,
+        policy,
+        job.edge,
+        t.target,
+        t.safe,
+        t.target_point,
+        job.eval_starts(factory, n, salt),
+        job.horizon,
+        job.seed(salt),
+        job.config.deterministic,
+        job.prefix,
+    )
+
+
+def rollout_steps(ro: EdgeRollouts) -> int:
+    return sum(len(t) - 1 for t in ro.trajectories)

@@ -1,0 +1,313 @@
+"""One learning run over an abstract graph: the books a learner keeps while it trains edges.
+
+A :class:`Session` knows where each vertex's runs start (its start pool, or the path policy to
+replay there), turns an edge into an :class:`~refine.learn.jobs.EdgeJob`, runs the job
+(:mod:`refine.learn.trainer`) with logging and progress callbacks, and assembles the
+:class:`~refine.learn.result.LearnResult`: the best path, its product estimate and the measured
+end-to-end success of the path policy. DiRL and LSTS differ only in which edge they train next.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from envs.edge import EdgeEnvFactory, Prefix, PrefixEdge, replays
+from envs.types import FloatArray
+from refine.learn.callbacks import (
+    CallbackList,
+    Progress,
+    TensorBoardChecks,
+    TrainCallback,
+    stopping_rules,
+)
+from refine.learn.config import LearnConfig
+from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
+from refine.learn.path import PathRollouts, path_edges, run_path
+from refine.learn.policy import EdgePolicy
+from refine.learn.ppo import set_threads
+from refine.learn.result import LearnResult, best_path, edge_seed
+from refine.learn.rollouts import EdgeRollouts
+from refine.learn.task import EdgeTask
+from refine.learn.trainer import EdgeTrainer, TrainedEdge, finish
+from spectrl.errors import LearnError
+from spectrl.graph import AbstractGraph, EdgeKey
+
+
+def edge_tag(edge: EdgeKey) -> str:
+    """A file-system safe name of an edge (TensorBoard sub-runs)."""
+    name = f"{edge[0]}-to-{edge[1]}"
+    return "".join(c if c.isalnum() or c in "-_~." else "_" for c in name)
+
+
+class Session:
+    """One learning run: trains and evaluates edges, keeps the books."""
+
+    def __init__(
+        self, learner: str, graph: AbstractGraph, factory: EdgeEnvFactory, config: LearnConfig
+    ) -> None:
+        if graph.dim != factory.state_dim:
+            raise LearnError(
+                f"the graph has dimension {graph.dim} but the environment's states have "
+                f"{factory.state_dim}"
+            )
+        if graph.topological_order() is None:
+            raise LearnError(f"the graph has a cycle {graph.find_cycle()}")
+        self.learner = learner
+        self.graph = graph
+        self.factory = factory
+        self.config = config
+        #: called with every newly trained edge policy once it is evaluated (checkpointing)
+        self.on_edge: Callable[[EdgeKey, EdgePolicy], None] | None = None
+        self.horizon = int(config.edge_horizon or factory.horizon)
+        #: the factory starts non-source edges by replaying the path policy (DESIGN.md §7)
+        self.replays = replays(factory)
+        #: per vertex, the edge whose reach states are its start pool (its best incoming edge)
+        self.via: dict[str, EdgeKey] = {}
+        set_threads(config.ppo_config.torch_threads)
+        self.t0 = time.perf_counter()
+        self.policies: dict[EdgeKey, EdgePolicy] = {}
+        self.rollouts: dict[EdgeKey, EdgeRollouts] = {}
+        self.tasks: dict[EdgeKey, EdgeTask] = {}
+        self.starts: dict[str, FloatArray] = {}
+        self.timesteps: dict[EdgeKey, int] = {}
+        self.seconds: dict[EdgeKey, float] = {}
+        self.trainers: dict[EdgeKey, EdgeTrainer] = {}
+        self.reused: set[EdgeKey] = set()
+        self.history: list[dict[str, Any]] = []
+        self.eval_steps = 0
+        self.global_steps = 0
+        self._writers: dict[str, Any] = {}
+        self._loggers: dict[EdgeKey, CallbackList] = {}
+        from tqdm import tqdm
+
+        self.bar = tqdm(desc=learner, unit="step", disable=not config.progress, leave=False)
+
+    # ------------------------------------------------------------------ starts
+    def set_starts(
+        self, vertex: str, states: FloatArray | None, via: EdgeKey | None = None
+    ) -> None:
+        """Record the start pool of ``vertex`` (``None``: the initial-state distribution) and
+        ``via``, the edge into ``vertex`` whose reach states these are (a replaying factory
+        needs it to rebuild the path policy to ``vertex``, see :meth:`prefix`)."""
+        if via is not None:
+            if via[1] != vertex or via not in self.policies:
+                raise LearnError(f"{via} is not a trained edge into {vertex!r}")
+            self.via[vertex] = via
+        if states is None:
+            rng = np.random.default_rng(edge_seed(self.config.seed, (vertex, ""), "init"))
+            states = np.asarray(self.factory.initial_states(rng, self.config.n_eval), np.float64)
+        if len(states) == 0:
+            raise LearnError(f"vertex {vertex!r} has no start states")
+        self.starts[vertex] = np.asarray(states, dtype=np.float64)
+
+    def prefix(self, vertex: str) -> Prefix:
+        """The path policy from the source to ``vertex`` along the recorded best incoming edges
+        (``via``), as a :data:`~envs.edge.Prefix` for a replaying factory."""
+        out: list[PrefixEdge] = []
+        v = vertex
+        while v != self.graph.source:
+            e = self.via.get(v)
+            if e is None:
+                raise LearnError(
+                    f"no path policy to {vertex!r} is known (set_starts({v!r}, ..., via=edge))"
+                )
+            if len(out) > len(self.graph.vertices):
+                raise LearnError(f"the recorded path to {vertex!r} has a cycle")
+            t = self.task(e)
+            pol = self.policies[e]
+            out.append(
+                PrefixEdge(
+                    e,
+                    pol,
+                    t.target,
+                    t.safe,
+                    t.target_point,
+                    self.horizon,
+                    self.config.deterministic,
+                )
+            )
+            v = e[0]
+        return tuple(reversed(out))
+
+    def task(self, edge: EdgeKey) -> EdgeTask:
+        if edge not in self.tasks:
+            c = self.config
+            self.tasks[edge] = EdgeTask.from_graph(
+                self.graph,
+                edge,
+                self.factory.bounds,
+                reach_bonus=c.reach_bonus,
+                unsafe_penalty=c.unsafe_penalty,
+                progress_scale=c.progress_scale,
+                shaping=c.shaping,
+            )
+        return self.tasks[edge]
+
+    def job(self, edge: EdgeKey) -> EdgeJob:
+        """The edge as a job, starting where its source's runs start."""
+        u = edge[0]
+        source = u == self.graph.source
+        return EdgeJob(
+            edge,
+            self.task(edge),
+            self.config,
+            self.horizon,
+            pool=None if source else self.starts[u],
+            prefix=self.prefix(u) if self.replays and not source else None,
+        )
+
+    # ------------------------------------------------------------------ edges
+    def trainer(self, edge: EdgeKey) -> EdgeTrainer:
+        if edge not in self.trainers:
+            self.trainers[edge] = EdgeTrainer(self.job(edge), self.factory)
+            self.policies[edge] = self.trainers[edge].policy
+        return self.trainers[edge]
+
+    def _logger(self, edge: EdgeKey) -> CallbackList:
+        """Progress and TensorBoard callbacks of ``edge``, bound to its trainer."""
+        if edge not in self._loggers:
+            cbs: list[TrainCallback] = [Progress(self.bar)]
+            if self._tb:
+                cbs.append(TensorBoardChecks(self.writer(edge_tag(edge))))
+            log = CallbackList(cbs)
+            log.init_callback(self.trainer(edge))
+            log.on_training_start()
+            self._loggers[edge] = log
+        return self._loggers[edge]
+
+    def train_chunk(self, edge: EdgeKey, timesteps: int) -> float:
+        """Train ``edge`` for about ``timesteps`` more steps and return its check estimate
+        (LSTS trains its edges chunk by chunk)."""
+        tr, log = self.trainer(edge), self._logger(edge)
+        before = tr.timesteps
+        check = tr.chunk(timesteps)
+        log.on_check(check)
+        self._count(edge, tr, tr.timesteps - before)
+        return check.p_hat
+
+    def train(self, edge: EdgeKey) -> EdgePolicy:
+        """Train ``edge`` from its source's start pool until a stopping rule fires."""
+        tr, log = self.trainer(edge), self._logger(edge)
+        before = tr.timesteps
+        tr.train(CallbackList([*stopping_rules(self.config), *log.callbacks]))
+        self._count(edge, tr, tr.timesteps - before)
+        return tr.policy
+
+    def _count(self, edge: EdgeKey, tr: EdgeTrainer, done: int) -> None:
+        self.timesteps[edge] = tr.timesteps
+        self.seconds[edge] = tr.seconds
+        self.global_steps += done
+
+    def never_reached(self, edge: EdgeKey) -> bool:
+        return self.trainers[edge].never_reached()
+
+    def final_eval(self, edge: EdgeKey) -> EdgeRollouts:
+        """The reported ``n_eval`` estimate of ``edge`` (trained or reused)."""
+        if edge in self.trainers:
+            done = finish(self.trainers.pop(edge))
+        else:
+            done = self._evaluate_reused(edge)
+        self.record(edge, done)
+        if self.on_edge is not None and edge not in self.reused:
+            self.on_edge(edge, self.policies[edge])
+        return done.rollouts
+
+    def _evaluate_reused(self, edge: EdgeKey) -> TrainedEdge:
+        t0 = time.perf_counter()
+        ro = evaluate(self.job(edge), self.factory, self.policies[edge], self.config.n_eval)
+        return TrainedEdge(
+            self.policies[edge], ro, 0, time.perf_counter() - t0, rollout_steps(ro), [], 0
+        )
+
+    def record(self, edge: EdgeKey, done: TrainedEdge) -> None:
+        """Book a finished edge job."""
+        self.policies[edge] = done.policy
+        self.rollouts[edge] = done.rollouts
+        self.timesteps[edge] = done.timesteps
+        self.seconds[edge] = done.seconds
+        self.eval_steps += done.eval_steps
+        if self._tb:
+            self.writer(edge_tag(edge)).add_scalar("success", done.rollouts.p_hat, done.timesteps)
+        self.history.append(
+            {"edge": list(edge), "p_hat": done.rollouts.p_hat, "timesteps": self.global_steps}
+        )
+
+    def reuse(self, edge: EdgeKey, policy: EdgePolicy) -> None:
+        if policy.edge != edge:
+            raise LearnError(f"the policy for {policy.edge} cannot be reused for {edge}")
+        self.policies[edge] = policy
+        self.reused.add(edge)
+
+    # ------------------------------------------------------------------ logging
+    @property
+    def _tb(self) -> bool:
+        return self.config.log_dir is not None
+
+    def writer(self, name: str) -> Any:
+        """The TensorBoard writer of sub-run ``name`` under ``log_dir``."""
+        if name not in self._writers:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._writers[name] = SummaryWriter(log_dir=f"{self.config.log_dir}/{name}")
+        return self._writers[name]
+
+    # ------------------------------------------------------------------ result
+    def _end_to_end(self, path: tuple[str, ...]) -> PathRollouts:
+        e2e = run_path(
+            self.factory,
+            self.graph,
+            path,
+            self.policies,
+            {e: self.task(e).target_point for e in path_edges(path)},
+            self.config.n_path_eval,
+            edge_seed(self.config.seed, ("", ""), "path"),
+            self.horizon,
+            self.config.deterministic,
+        )
+        self.eval_steps += sum(len(t) - 1 for t in e2e.trajectories)
+        return e2e
+
+    def result(self) -> LearnResult:
+        est = {e: r.p_hat for e, r in self.rollouts.items()}
+        path, prod = best_path(self.graph, est)
+        ci = (0.0, 0.0)
+        e2e: PathRollouts | None = None
+        if path is not None:
+            lo = hi = 1.0
+            for e in path_edges(path):
+                a, b = self.rollouts[e].ci95()
+                lo, hi = lo * a, hi * b
+            ci = (lo, hi)
+            if self.config.n_path_eval > 0:
+                e2e = self._end_to_end(path)
+        if self._tb:
+            w = self.writer("learner")
+            if e2e is not None:
+                w.add_scalar("end_to_end/success", e2e.p_hat, self.global_steps)
+            w.add_scalar("product/success", prod, self.global_steps)
+        for w in self._writers.values():
+            w.flush()
+            w.close()
+        self.bar.close()
+        return LearnResult(
+            self.learner,
+            self.graph,
+            self.config,
+            dict(self.policies),
+            dict(self.rollouts),
+            dict(self.starts),
+            path,
+            prod,
+            ci,
+            e2e,
+            dict(self.timesteps),
+            dict(self.seconds),
+            self.eval_steps,
+            time.perf_counter() - self.t0,
+            frozenset(self.reused),
+            list(self.history),
+        )

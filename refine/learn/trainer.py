@@ -1,0 +1,147 @@
+"""Training one edge: an SB3 PPO model on the edge's batched environment, trained in chunks and
+checked after each one; the callbacks of :mod:`refine.learn.callbacks` decide when to stop.
+
+:func:`train_edge` is the whole job -- train until a rule fires, then the final ``n_eval``
+evaluation -- as a function of an :class:`~refine.learn.jobs.EdgeJob` and an environment
+factory.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv
+
+from envs.edge import EdgeEnvFactory
+from envs.types import BoolArray, FloatArray, TaskFn
+from refine.learn.callbacks import CallbackList, Check, TrainCallback, stopping_rules
+from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
+from refine.learn.policy import EdgePolicy
+from refine.learn.ppo import ObsScaler, ScaledVecEnv, make_ppo
+from refine.learn.rollouts import EdgeRollouts
+
+
+class EdgeTrainer:
+    """The PPO model of one edge and its training books (timesteps, checks, training hits)."""
+
+    def __init__(self, job: EdgeJob, factory: EdgeEnvFactory) -> None:
+        self.job = job
+        self.factory = factory
+        self.timesteps = 0
+        self.train_hits = 0
+        self.checks: list[Check] = []
+        self.seconds = 0.0
+        self.eval_steps = 0
+        self.policy = self._new_policy()
+
+    def _counting(self) -> TaskFn:
+        """The edge task, also counting the training episodes that reach the target."""
+        task = self.job.task
+
+        def counted(prev: FloatArray, states: FloatArray) -> tuple[FloatArray, BoolArray]:
+            reward, done, reached = task.step(prev, states)
+            self.train_hits += int(np.count_nonzero(reached))
+            return reward, done
+
+        return counted
+
+    def _new_policy(self) -> EdgePolicy:
+        job, ppo = self.job, self.job.config.ppo_config
+        seed = job.seed("train")
+        starts = job.prefix if job.prefix is not None else job.sampler(self.factory)
+        # a replaying factory also takes a prefix as its starts (envs.edge)
+        make: Callable[..., VecEnv] = self.factory.make
+        venv = make(
+            ppo.num_envs,
+            task=self._counting(),
+            starts=starts,
+            target=job.task.target_point,
+            seed=seed,
+            max_episode_steps=job.horizon,
+        )
+        scaler = ObsScaler.for_space(venv.observation_space) if ppo.scale_obs else None
+        model = make_ppo(venv if scaler is None else ScaledVecEnv(venv, scaler), ppo, seed)
+        t = job.task
+        return EdgePolicy(
+            job.edge, model, ppo, t.target_point, job.horizon, t.params(), 0, seed, scaler
+        )
+
+    def never_reached(self) -> bool:
+        """Whether no training episode and no check rollout has reached the target."""
+        return self.train_hits == 0 and all(c.p_hat == 0.0 for c in self.checks)
+
+    def evaluate(self, n: int, salt: str) -> EdgeRollouts:
+        ro = evaluate(self.job, self.factory, self.policy, n, salt)
+        self.eval_steps += rollout_steps(ro)
+        return ro
+
+    def chunk(self, timesteps: int) -> Check:
+        """Train about ``timesteps`` more (whole PPO updates), then check the edge with
+        ``n_check`` rollouts."""
+        t0 = time.perf_counter()
+        model = self.policy.model
+        before = model.num_timesteps
+        model.learn(total_timesteps=max(timesteps, 1), reset_num_timesteps=False)
+        done = model.num_timesteps - before
+        self.policy.timesteps += done
+        self.timesteps += done
+        ro = self.evaluate(self.job.config.n_check, f"check{self.policy.timesteps}")
+        self.seconds += time.perf_counter() - t0
+        check = Check(self.policy.timesteps, ro.p_hat, self.train_hits)
+        self.checks.append(check)
+        return check
+
+    def train(self, callback: TrainCallback) -> EdgePolicy:
+        """Train in chunks of ``eval_every`` until ``callback`` says stop."""
+        cfg = self.job.config
+        callback.init_callback(self)
+        callback.on_training_start()
+        while True:
+            left = cfg.edge_timesteps - self.timesteps
+            check = self.chunk(min(cfg.eval_every, max(left, 1)))
+            if not callback.on_check(check):
+                break
+        callback.on_training_end()
+        return self.policy
+
+
+@dataclass(eq=False)
+class TrainedEdge:
+    """What an edge job returns: the policy, its ``n_eval`` rollouts and the books."""
+
+    policy: EdgePolicy
+    rollouts: EdgeRollouts
+    timesteps: int
+    seconds: float
+    eval_steps: int
+    checks: list[Check]
+    train_hits: int
+
+
+def train_edge(
+    job: EdgeJob, factory: EdgeEnvFactory, callbacks: list[TrainCallback] | None = None
+) -> TrainedEdge:
+    """Train ``job``'s edge under its configuration's stopping rules (plus ``callbacks``:
+    logging, progress), then estimate it from ``n_eval`` rollouts."""
+    trainer = EdgeTrainer(job, factory)
+    trainer.train(CallbackList([*stopping_rules(job.config), *(callbacks or [])]))
+    return finish(trainer)
+
+
+def finish(trainer: EdgeTrainer) -> TrainedEdge:
+    """The final ``n_eval`` estimate of a trainer's policy."""
+    t0 = time.perf_counter()
+    ro = trainer.evaluate(trainer.job.config.n_eval, "eval")
+    trainer.seconds += time.perf_counter() - t0
+    return TrainedEdge(
+        trainer.policy,
+        ro,
+        trainer.timesteps,
+        trainer.seconds,
+        trainer.eval_steps,
+        list(trainer.checks),
+        trainer.train_hits,
+    )
