@@ -254,3 +254,26 @@ def test_keep_best_restores_the_best_check(
     final = s.policies[e].model.policy.state_dict()
     want = seen[1] if keep_best else seen[3]
     assert all(torch.equal(final[k], want[k]) for k in final)
+
+
+def test_jobs_and_policies_pickle(nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory]) -> None:
+    """A job (with a trained prefix policy) survives pickling, and the unpickled policy acts
+    exactly as the original: what a worker process needs."""
+    import pickle
+
+    from refine.learn import EdgeJob, evaluate
+
+    g, f = nine
+    sub = g.replace(edges={("init", "R20"): g.edges[("init", "R20")]}, finals=["R20"])
+    res = learn(sub, f, "dirl", tiny_config(), seed=2)
+    e = ("init", "R20")
+    pol = res.policies[e]
+    job = Session("dirl", sub, f, tiny_config(seed=2)).job(e)
+    back: EdgeJob = pickle.loads(pickle.dumps(job))
+    pol2 = pickle.loads(pickle.dumps(pol))
+    obs = np.random.default_rng(0).uniform(-1, 1, (5, 4)).astype(np.float32)
+    assert np.array_equal(pol.act(obs), pol2.act(obs))
+    a = evaluate(job, f, pol, 8, "x")
+    b = evaluate(back, f, pol2, 8, "x")
+    assert np.array_equal(a.success, b.success)
+    assert all(np.array_equal(s, t) for s, t in zip(a.trajectories, b.trajectories, strict=True))

@@ -61,6 +61,20 @@ class EdgePolicy:
             "scaler": None if self.scaler is None else self.scaler.to_json(),
         }
 
+    def __getstate__(self) -> dict[str, Any]:
+        # An SB3 model holds its training env (closures, simulators); a policy travels as the
+        # model's own zip, so jobs can go to worker processes.
+        state = dict(self.__dict__)
+        buf = io.BytesIO()
+        self.model.save(buf, exclude=["env"])
+        state["model"] = buf.getvalue()
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        set_threads(state["config"].torch_threads)
+        state = dict(state, model=PPO.load(io.BytesIO(state["model"]), device="cpu"))
+        self.__dict__.update(state)
+
 
 def save_policies(
     directory: str | os.PathLike[str], policies: Mapping[EdgeKey, EdgePolicy]
