@@ -15,6 +15,7 @@ from envs.rooms.dynamics import observations
 from envs.rooms.layout import RoomsLayout
 from envs.rooms.vec_env import RoomsVecEnv
 from envs.scenarios import Scenario, get_scenario
+from envs.scenarios.ids import PANDA_NAMES
 from envs.types import FloatArray, Sampler, TaskFn
 from spectrl.graph import AbstractGraph
 
@@ -168,13 +169,12 @@ def get_start_box() -> tuple[FloatArray, FloatArray]:
     return np.asarray(lo, np.float64), np.asarray(hi, np.float64)
 
 
-PANDA_NAMES = ("panda_wall", "panda", "autospec/PandaWall-v0")
 
 
 def _scenario(name_or_id: str | Scenario, **kwargs: Any) -> Scenario:
     if isinstance(name_or_id, Scenario):
         return name_or_id
-    from envs.registration import ROOMS_IDS
+    from envs.scenarios.ids import ROOMS_IDS
 
     name = ROOMS_IDS.get(name_or_id, name_or_id)
     return get_scenario(name, **kwargs)

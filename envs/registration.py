@@ -14,23 +14,7 @@ import gymnasium as gym
 
 from envs.rooms.env import RoomsEnv
 from envs.scenarios import get_scenario
-
-NAMESPACE = "autospec"
-
-#: gymnasium id -> scenario name
-ROOMS_IDS: dict[str, str] = {
-    f"{NAMESPACE}/NineRooms-v0": "dirl9",
-    f"{NAMESPACE}/SixteenRooms-v0": "dirl16",
-    f"{NAMESPACE}/SixteenRoomsBlocked-v0": "dirl16_blocked",
-    f"{NAMESPACE}/ReachRefine9-v0": "reach9",
-    f"{NAMESPACE}/AvoidRefine9-v0": "avoid9",
-    f"{NAMESPACE}/AddRefine9-v0": "add9",
-    f"{NAMESPACE}/PastRefine9-v0": "past9",
-    f"{NAMESPACE}/OrRefine9-v0": "or9",
-    f"{NAMESPACE}/HundredRooms-v0": "hundred",
-    f"{NAMESPACE}/RandomHundredRooms-v0": "random100",
-}
-PANDA_ID = f"{NAMESPACE}/PandaWall-v0"
+from envs.scenarios.ids import NAMESPACE, PANDA_ID, ROOMS_IDS
 
 
 def make_scenario_env(scenario: str, seed: int | None = None, **kwargs: Any) -> RoomsEnv:
@@ -46,6 +30,9 @@ def register_all() -> None:
                          kwargs={"scenario": scenario}, disable_env_checker=False)
     if PANDA_ID not in gym.registry:
         gym.register(PANDA_ID, entry_point="envs.panda.env:PandaWallEnv")
+
+
+__all__ = ["NAMESPACE", "PANDA_ID", "ROOMS_IDS", "all_ids", "make_scenario_env", "register_all"]
 
 
 def all_ids() -> list[str]:

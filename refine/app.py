@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from refine.learn import EdgeEnvFactory, LearnConfig, LearnResult
-from refine.loop import Attempt, RefineConfig, autospec, learn
+from envs.edge import EdgeEnvFactory
+from refine.config import RunConfig
+from refine.learn import Learner, LearnResult, get_learner
+from refine.loop import AcceptedStep, Attempt, RefinementRun, RunHooks
 from refine.plots import plot_refinement, plot_success
-from refine.procedures import Params
 from refine.run import RunDir
 from spectrl.errors import AutoSpecError
-from spectrl.graph import AbstractGraph
+from spectrl.graph import AbstractGraph, EdgeKey
 from spectrl.specfile import Spec, load_spec
 from verify import checker
 from verify.export import CertifiedChain
@@ -21,15 +21,19 @@ from verify.export import CertifiedChain
 
 @dataclass
 class Target:
+    """What a run learns: its name, the coarse spec, its graph and the environment factory."""
+
     name: str
-    spec: Spec | None
+    spec: Spec
     graph: AbstractGraph
     factory: EdgeEnvFactory
 
 
-def resolve(target: str) -> Target:
-    """A scenario name, a registered environment id, or a spec file."""
+def resolve(target: str, seed: int = 0) -> Target:
+    """A scenario name, a registered environment id, or a spec file. ``seed`` picks the layout
+    of scenarios generated per seed (random100), for the spec and the environment alike."""
     from envs.adapters import edge_env_factory
+    from envs.scenarios import layout_seeded
 
     path = Path(target)
     if target.endswith(".toml") or path.exists():
@@ -42,144 +46,124 @@ def resolve(target: str) -> Target:
         return Target(path.stem, spec, spec.compile(), edge_env_factory(spec.env))
     from envs.scenarios import spec_for
 
-    spec = spec_for(target)
-    return Target(target.replace("/", "_"), spec, spec.compile(), edge_env_factory(target))
+    if layout_seeded(target):
+        spec, factory = spec_for(target, seed=seed), edge_env_factory(target, seed=seed)
+    else:
+        spec, factory = spec_for(target), edge_env_factory(target)
+    return Target(target.replace("/", "_"), spec, spec.compile(), factory)
 
 
-def run_target(args: argparse.Namespace) -> int:
-    tgt = resolve(args.target)
-    out = args.out or Path("runs") / f"{tgt.name}-seed{args.seed}"
-    run = RunDir(out, resume=args.resume, quiet=args.quiet)
-    learn_config = LearnConfig(
-        ppo=args.ppo,
-        edge_timesteps=args.timesteps,
-        n_eval=args.n_eval,
-        n_path_eval=args.n_eval,
-        n_check=min(200, args.n_eval),
-        seed=args.seed,
-        progress=not args.no_progress,
-        log_dir=str(run.path / "tensorboard"),
-        shaping=args.shaping,
-        deterministic=args.deterministic,
-        patience=args.patience or None,
-    ).replace(**({} if args.threads == 1 else {"ppo": _threads(args.ppo, args.threads)}))
-    config = RefineConfig(
-        threshold=args.threshold,
-        learner=args.learner,
-        params=Params(avoid_k=args.avoid_k, margin=args.margin),
-        max_refinements=args.max_refinements,
+class RunDirHooks(RunHooks):
+    """Checkpoints the run directory after every attempt and accepted step."""
+
+    def __init__(self, run: RunDir, meta: dict[str, Any], factory: EdgeEnvFactory) -> None:
+        self.run = run
+        self.meta = meta
+        self.bounds = getattr(factory, "bounds", None)
+        self.background = _background(factory)
+
+    def on_attempt(self, run: RefinementRun, attempt: Attempt) -> None:
+        self.run.write_summary(run.chain, run.attempts, self.meta)
+
+    def on_accept(self, run: RefinementRun, step: AcceptedStep) -> None:
+        ch = run.chain
+        self.run.record(f"step {step.index}: {step.procedure}", run.result)
+        if self.bounds is not None:
+            plot_refinement(
+                ch.graphs[-2],
+                ch.graphs[-1],
+                self.run.path / f"regions_step{step.index}.png",
+                self.bounds,
+                f"step {step.index}: {step.description}",
+                self.background,
+            )
+        self.run.save(ch, run.result, run.attempts, run.tried, self.meta)
+        self.run.log(
+            f"checkpoint: {self.run.path / 'certified.json'} ({step.index} verified steps)"
+        )
+
+
+def run_target(
+    target: str,
+    config: RunConfig,
+    out: Path | None,
+    *,
+    resume: bool = False,
+    quiet: bool = False,
+    progress: bool = True,
+) -> RefinementRun:
+    """Run AutoSpec on ``target`` (see :func:`resolve`) into the run directory ``out``."""
+    tgt = resolve(target, config.seed)
+    run = RunDir(out or Path("runs") / f"{tgt.name}-seed{config.seed}", resume=resume, quiet=quiet)
+    meta: dict[str, Any] = {"target": target, **config.to_json(), "spec_toml": tgt.spec.to_toml()}
+    learner = get_learner(
+        config.learner,
+        config.learn_config(log_dir=str(run.path / "tensorboard"), progress=progress),
     )
-    meta: dict[str, Any] = {
-        "target": args.target,
-        "learner": args.learner,
-        "threshold": args.threshold,
-        "seed": args.seed,
-        "timesteps_per_edge": args.timesteps,
-        "n_eval": args.n_eval,
-        "ppo": args.ppo,
-        "shaping": args.shaping,
-        "deterministic": args.deterministic,
-    }
-    if tgt.spec is not None:
-        meta["spec_toml"] = tgt.spec.to_toml()
-    chain: CertifiedChain | None = None
-    initial: LearnResult | None = None
-    done: set[tuple[str, str]] = set()
-    if args.resume and run.has_state():
-        chain, policies, done = run.load()
+    if resume and run.has_state():
+        chain, policies, tried = run.load()
         run.log(
             f"resuming {run.path}: {len(chain.steps)} verified refinements so far; "
             f"re-evaluating {len(policies)} saved policies"
         )
-        initial = learn(config.learner, chain.current, tgt.factory, learn_config, reuse=policies)
+        initial = learner.learn(chain.current, tgt.factory, reuse=policies)
     else:
-        if tgt.spec is not None:
-            run.write_text("spec.toml", tgt.spec.to_toml())
+        run.write_text("spec.toml", tgt.spec.to_toml())
         run.log(
-            f"AutoSpec on {args.target}: {len(tgt.graph.vertices)} vertices, "
-            f"{len(tgt.graph.edges)} edges; learner {args.learner}, p = {args.threshold}, "
-            f"{args.timesteps} timesteps per edge, seed {args.seed}"
+            f"AutoSpec on {target}: {len(tgt.graph.vertices)} vertices, "
+            f"{len(tgt.graph.edges)} edges; learner {config.learner}, p = {config.threshold}, "
+            f"{config.timesteps} timesteps per edge, seed {config.seed}"
         )
-    background = _background(tgt.factory)
-    bounds = getattr(tgt.factory, "bounds", None)
-
-    def on_accept(ch: CertifiedChain, res: LearnResult, attempts: list[Attempt]) -> None:
-        k = len(ch.steps)
-        run.record(f"step {k}: {ch.steps[-1]['info']['procedure']}", res)
-        if bounds is not None:
-            plot_refinement(
-                ch.graphs[-2],
-                ch.graphs[-1],
-                run.path / f"regions_step{k}.png",
-                bounds,
-                f"step {k}: {ch.steps[-1]['info']['description']}",
-                background,
-            )
-        run.save(ch, res, attempts, done, meta)
-        run.log(f"checkpoint: {run.path / 'certified.json'} ({k} verified steps)")
-
-    if chain is None:
-        chain = CertifiedChain(tgt.graph)
-    current = chain
-
-    def on_attempt(attempts: list[Attempt]) -> None:
-        run.write_summary(current, attempts, meta)
-
-    if initial is None:
-        # checkpoint every trained edge, so a killed run resumes without retraining them
-        partial = run.load_partial() if args.resume else {}
-        if partial:
-            run.log(f"resuming the coarse learning: {len(partial)} edge policies already trained")
-        else:
-            run.log(f"learning the coarse specification with {config.learner} ...")
-
-        def on_edge(edge: tuple[str, str], policy: Any) -> None:
-            partial[edge] = policy
-            run.save_partial(partial)
-
-        initial = learn(
-            config.learner,
-            chain.current,
-            tgt.factory,
-            learn_config,
-            reuse=dict(partial),
-            on_edge=on_edge,
-        )
+        chain, tried = CertifiedChain(tgt.graph), set()
+        initial = _coarse(run, learner, tgt, resume)
     if not run.history:
         run.record("coarse", initial)
-    run.save(chain, initial, [], done, meta)
-    outcome = autospec(
-        chain.current,
+    refinement = RefinementRun(
         tgt.factory,
-        learn_config,
-        config,
-        run.log,
-        on_accept,
-        on_attempt,
-        initial=initial,
-        chain=chain,
-        done=done,
+        learner,
+        config.refine_config(),
+        chain,
+        initial,
+        hooks=RunDirHooks(run, meta, tgt.factory),
+        log=run.log,
+        tried=tried,
     )
-    run.save(outcome.chain, outcome.final, outcome.attempts, done, meta)
-    _pictures(run, outcome.chain, outcome.final)
-    n = checker.check_export(outcome.chain.to_json(meta))
+    run.save(chain, initial, [], refinement.tried, meta)
+    refinement.run()
+    _finish(run, refinement, meta)
+    return refinement
+
+
+def _coarse(run: RunDir, learner: Learner, tgt: Target, resume: bool) -> LearnResult:
+    """Learn the coarse spec, checkpointing every trained edge so that a killed run resumes
+    without retraining them."""
+    partial = run.load_partial() if resume else {}
+    if partial:
+        run.log(f"resuming the coarse learning: {len(partial)} edge policies already trained")
+    else:
+        run.log(f"learning the coarse specification with {learner.name} ...")
+
+    def on_edge(edge: EdgeKey, policy: Any) -> None:
+        partial[edge] = policy
+        run.save_partial(partial)
+
+    return learner.learn(tgt.graph, tgt.factory, reuse=dict(partial), on_edge=on_edge)
+
+
+def _finish(run: RunDir, refinement: RefinementRun, meta: dict[str, Any]) -> None:
+    chain = refinement.chain
+    run.save(chain, refinement.result, refinement.attempts, refinement.tried, meta)
+    _pictures(run, chain)
+    n = checker.check_export(chain.to_json(meta))
     first, last = run.history[0], run.history[-1]
+    rejected = sum(not a.verified for a in refinement.attempts)
     run.log(
-        f"done: {len(outcome.chain.steps)} verified refinements accepted, "
-        f"{sum(not a.verified for a in outcome.attempts)} candidates rejected by verification; "
-        f"end-to-end success {first['end_to_end']:.3f} -> {last['end_to_end']:.3f}; "
-        f"certified export re-checked ({n} obligations): {run.path / 'certified.json'}"
+        f"done: {len(chain.steps)} verified refinements accepted, {rejected} candidates "
+        f"rejected by verification; end-to-end success {first['end_to_end']:.3f} -> "
+        f"{last['end_to_end']:.3f}; certified export re-checked ({n} obligations): "
+        f"{run.path / 'certified.json'}"
     )
     run.log(f"verify it yourself: python -m refine --verify {run.path / 'certified.json'}")
-    return 0
-
-
-def _threads(ppo: str, threads: int) -> Any:
-    import dataclasses
-
-    from refine.learn import get_config
-
-    return dataclasses.replace(get_config(ppo), torch_threads=threads)
 
 
 def _background(factory: EdgeEnvFactory) -> Any:
@@ -191,7 +175,7 @@ def _background(factory: EdgeEnvFactory) -> Any:
     return lambda ax: draw_layout(layout, ax)
 
 
-def _pictures(run: RunDir, chain: CertifiedChain, result: LearnResult) -> None:
+def _pictures(run: RunDir, chain: CertifiedChain) -> None:
     from spectrl.draw import draw_graph
 
     plot_success(run.history, run.path / "success.png")

@@ -9,6 +9,7 @@ python -m refine --verify FILE         exact re-check of a certified export (0/1
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 from typing import Any
@@ -61,71 +62,46 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _run_options(run: argparse.ArgumentParser) -> None:
-    run.add_argument("--learner", choices=("dirl", "lsts"), default="dirl")
-    run.add_argument(
-        "--threshold",
-        "-p",
-        type=float,
-        default=0.99,
-        help="success probability an edge must reach (paper: 0.99)",
-    )
-    run.add_argument(
-        "--timesteps", type=int, default=40_000, help="most PPO timesteps per edge (default 40000)"
-    )
-    run.add_argument(
-        "--n-eval",
-        type=int,
-        default=300,
-        help="rollouts per edge estimate and end-to-end evaluation (paper: 1000)",
-    )
-    run.add_argument(
-        "--ppo",
-        choices=("fast", "paper"),
-        default="fast",
-        help="PPO configuration: 'paper' is the paper's, 'fast' the batched one",
-    )
-    run.add_argument("--max-refinements", type=int, default=5)
-    run.add_argument(
-        "--shaping",
-        choices=("center", "region"),
-        default="center",
-        help="edge reward: progress towards the target's centre point (default; the paper's "
-        "rooms observe the distance to the goal) or towards the target region",
-    )
-    run.add_argument(
-        "--deterministic",
-        action="store_true",
-        help="evaluate with deterministic actions (default: sample the policy, so "
-        "the refinement procedures see varied trajectories)",
-    )
-    run.add_argument(
-        "--patience",
-        type=int,
-        default=0,
-        help="stop training an edge after this many checks without improvement "
-        "(0: train the full budget)",
-    )
-    run.add_argument("--avoid-k", type=int, default=10, help="AvoidRefine's tail length k")
-    run.add_argument(
-        "--margin",
-        type=float,
-        default=0.5,
-        help="grow each hull by this much (sound: it is intersected with the "
-        "original region); default 0.5",
-    )
-    run.add_argument("--seed", type=int, default=0, help="makes the run reproducible")
+    """One option per :class:`~refine.config.RunConfig` field, with its help and default."""
+    from refine.config import LEARNERS, PPO_CONFIGS, SHAPINGS, RunConfig
+
+    choices = {"learner": LEARNERS, "ppo": PPO_CONFIGS, "shaping": SHAPINGS}
+    for f in dataclasses.fields(RunConfig):
+        flags = [f"--{f.name.replace('_', '-')}", *(["-p"] if f.name == "threshold" else [])]
+        help_ = f.metadata["help"]
+        if f.type in ("bool", bool):
+            run.add_argument(*flags, action="store_true", help=help_)
+            continue
+        kind = {"int": int, "float": float, "str": str}[str(f.type)]
+        run.add_argument(
+            *flags,
+            type=kind,
+            default=f.default,
+            choices=choices.get(f.name),
+            help=f"{help_} (default: %(default)s)",
+        )
     run.add_argument(
         "--out", type=Path, default=None, help="run directory (default runs/<target>-seed<seed>)"
     )
     run.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
-    run.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="torch threads (1 is fastest for small MLPs on few cores)",
-    )
     run.add_argument("--no-progress", action="store_true", help="no progress bars")
     run.add_argument("--quiet", action="store_true", help="log to the run directory only")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from refine.app import run_target
+    from refine.config import RunConfig
+
+    config = RunConfig(**{f.name: getattr(args, f.name) for f in dataclasses.fields(RunConfig)})
+    run_target(
+        args.target,
+        config,
+        args.out,
+        resume=args.resume,
+        quiet=args.quiet,
+        progress=not args.no_progress,
+    )
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,9 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         args = _parser().parse_args(["run"])
     try:
-        from refine.app import run_target
-
-        return run_target(args)
+        return _run(args)
     except AutoSpecError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -6,17 +6,21 @@ every obligation of DESIGN.md §5 discharged by z3 and certified — and only th
 changed edges only; every other policy is reused and re-evaluated from its new start states).
 The first candidate whose route reaches ``p`` is accepted; if none does, the best verified
 candidate that improves the edge is accepted and the log says so.
+
+A :class:`RefinementRun` holds the whole state of a run (the certified chain, the current
+learning result, every attempt, the edges already tried); :class:`RunHooks` are told of every
+attempt and accepted step (a run directory checkpoints there).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
-from refine.learn import EdgeEnvFactory, LearnConfig, LearnResult
-from refine.learn import learn as run_learner
+from envs.edge import EdgeEnvFactory
+from refine.learn import LearnResult
 from refine.procedures import Candidate, CannotRefine, Params, candidates
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
@@ -29,7 +33,6 @@ Log = Callable[[str], None]
 @dataclass(frozen=True)
 class RefineConfig:
     threshold: float = 0.99
-    learner: str = "dirl"
     params: Params = field(default_factory=Params)
     max_refinements: int = 10
     verify_timeout_ms: int = 20_000
@@ -40,6 +43,21 @@ class RefineConfig:
             raise AutoSpecError(f"the threshold p must be in (0, 1], got {self.threshold}")
         if self.max_refinements < 0:
             raise AutoSpecError(f"max_refinements must be >= 0, got {self.max_refinements}")
+
+
+class LearnerLike(Protocol):
+    """What the loop needs of a learner (:class:`refine.learn.Learner`)."""
+
+    @property
+    def name(self) -> str: ...
+
+    def learn(
+        self,
+        graph: AbstractGraph,
+        factory: EdgeEnvFactory,
+        *,
+        reuse: Mapping[EdgeKey, Any] | None = None,
+    ) -> LearnResult: ...
 
 
 @dataclass
@@ -82,23 +100,50 @@ class Attempt:
         }
 
 
-@dataclass
-class Outcome:
-    initial: LearnResult
-    final: LearnResult
-    chain: CertifiedChain
-    attempts: list[Attempt]
+@dataclass(frozen=True, eq=False)
+class Trial:
+    """A verified candidate and what training it gave."""
+
+    candidate: Candidate
+    report: StepReport
+    result: LearnResult
+    attempt: Attempt
+
+    @property
+    def p_after(self) -> float:
+        return self.attempt.p_after or 0.0
 
 
-def learn(
-    name: str,
-    graph: AbstractGraph,
-    factory: EdgeEnvFactory,
-    config: LearnConfig,
-    reuse: dict[EdgeKey, Any] | None = None,
-    on_edge: Callable[[EdgeKey, Any], None] | None = None,
-) -> LearnResult:
-    return run_learner(graph, factory, name, config, reuse=reuse, on_edge=on_edge)
+@dataclass(frozen=True)
+class AcceptedStep:
+    """Step ``index`` of the chain: which procedure refined which edge, and by how much."""
+
+    index: int
+    edge: EdgeKey
+    procedure: str
+    description: str
+    success_before: float
+    success_after: float
+
+    def info(self) -> dict[str, Any]:
+        """The step's record in the certified export."""
+        return {
+            "procedure": self.procedure,
+            "edge": list(self.edge),
+            "description": self.description,
+            "success_before": self.success_before,
+            "success_after": self.success_after,
+        }
+
+
+class RunHooks:
+    """Told of every attempt and every accepted step (override what you need)."""
+
+    def on_attempt(self, run: RefinementRun, attempt: Attempt) -> None:
+        return None
+
+    def on_accept(self, run: RefinementRun, step: AcceptedStep) -> None:
+        return None
 
 
 def route_success(
@@ -154,153 +199,156 @@ def reusable(
     return out
 
 
-def autospec(
-    graph: AbstractGraph,
-    factory: EdgeEnvFactory,
-    learn_config: LearnConfig,
-    config: RefineConfig,
-    log: Log = print,
-    on_accept: Callable[[CertifiedChain, LearnResult, list[Attempt]], None] | None = None,
-    on_attempt: Callable[[list[Attempt]], None] | None = None,
-    initial: LearnResult | None = None,
-    chain: CertifiedChain | None = None,
-    done: set[EdgeKey] | None = None,
-) -> Outcome:
-    """Run the verified refinement loop from ``graph`` (or resume from ``chain``/``initial``)."""
-    chain = chain or CertifiedChain(graph)
-    g = chain.current
-    if initial is None:
-        log(f"learning the coarse specification with {config.learner} ...")
-        initial = learn(config.learner, g, factory, learn_config)
-    result = initial
-    _report(log, "initial", result)
-    attempts: list[Attempt] = []
-    done = set() if done is None else done
-    while len(chain.steps) < config.max_refinements:
-        weak = weak_edges(result, config.threshold, done)
-        if not weak:
-            log(
-                f"every learned edge reaches p = {config.threshold}"
-                if not done
-                else "no weak edge left to refine"
+class RefinementRun:
+    """The state of one refinement run: the certified chain, the current learning result, every
+    attempt and the edges already tried. :meth:`run` refines until no weak edge is left or
+    ``max_refinements`` steps are accepted; ``stop_reason`` says which."""
+
+    def __init__(
+        self,
+        factory: EdgeEnvFactory,
+        learner: LearnerLike,
+        config: RefineConfig,
+        chain: CertifiedChain,
+        initial: LearnResult,
+        *,
+        hooks: RunHooks | None = None,
+        log: Log = print,
+        tried: set[EdgeKey] | None = None,
+    ) -> None:
+        self.factory = factory
+        self.learner = learner
+        self.config = config
+        self.chain = chain
+        self.initial = initial
+        self.result = initial
+        self.hooks = hooks or RunHooks()
+        self.log = log
+        self.tried: set[EdgeKey] = set(tried or ())
+        self.attempts: list[Attempt] = []
+        self.steps: list[AcceptedStep] = []
+        self.stop_reason = ""
+
+    @property
+    def graph(self) -> AbstractGraph:
+        return self.chain.current
+
+    def run(self) -> RefinementRun:
+        report(self.log, "initial" if not self.chain.steps else "resumed", self.result)
+        while True:
+            if len(self.chain.steps) >= self.config.max_refinements:
+                self.stop_reason = f"reached --max-refinements = {self.config.max_refinements}"
+                break
+            weak = weak_edges(self.result, self.config.threshold, self.tried)
+            if not weak:
+                self.stop_reason = (
+                    f"every learned edge reaches p = {self.config.threshold}"
+                    if not self.tried
+                    else "no weak edge left to refine"
+                )
+                break
+            self.refine(weak[0])
+        self.log(self.stop_reason)
+        return self
+
+    def refine(self, e: EdgeKey) -> AcceptedStep | None:
+        """Try the procedures on the weak edge ``e``; accept the chosen candidate, if any."""
+        self.tried.add(e)
+        p_e = self.result.rollouts[e].p_hat
+        self.log(f"weak edge {e[0]} -> {e[1]}: P = {p_e:.3f} < p = {self.config.threshold}")
+        trial = self._choose(e)
+        if trial is None:
+            return None
+        cand = trial.candidate
+        step = AcceptedStep(
+            len(self.chain.steps) + 1,
+            e,
+            cand.procedure,
+            cand.description,
+            trial.attempt.p_before,
+            trial.p_after,
+        )
+        self.chain.add(cand.graph, cand.witness, trial.report, step.info())
+        self.result = trial.result
+        self.steps.append(step)
+        report(self.log, f"after step {step.index}", self.result)
+        self.hooks.on_accept(self, step)
+        return step
+
+    def _choose(self, e: EdgeKey) -> Trial | None:
+        """The first verified candidate reaching ``p``, else the best one that improves ``e``."""
+        best: Trial | None = None
+        g, result = self.graph, self.result
+        for out in candidates(g, e, result.rollouts[e], self.config.params):
+            if isinstance(out, CannotRefine):
+                self.log(f"  {out.procedure}: cannot refine ({out.reason})")
+                continue
+            trial = self._try(out)
+            if trial is None:
+                continue
+            if trial.p_after >= self.config.threshold:
+                trial.attempt.accepted = True
+                self.log(f"  accepted {out.procedure}: {out.description}")
+                return trial
+            if trial.p_after > trial.attempt.p_before and (
+                best is None or trial.p_after > best.p_after
+            ):
+                best = trial
+        if best is not None and self.config.keep_best:
+            best.attempt.accepted = True
+            self.log(
+                f"  no candidate reached p = {self.config.threshold}; accepted the best verified "
+                f"one that improves the edge: {best.candidate.procedure} ({best.p_after:.3f} > "
+                f"{best.attempt.p_before:.3f})"
             )
-            break
-        e = weak[0]
-        done.add(e)
-        p_e = result.rollouts[e].p_hat
-        log(f"weak edge {e[0]} -> {e[1]}: P = {p_e:.3f} < p = {config.threshold}")
-        accepted = _refine_edge(
-            g,
-            e,
-            result,
-            factory,
-            learn_config,
-            config,
-            log,
-            attempts,
-            len(chain.steps) + 1,
-            on_attempt,
-        )
-        if accepted is None:
-            continue
-        cand, report, res_c, att = accepted
-        chain.add(
-            cand.graph,
-            cand.witness,
-            report,
-            {
-                "procedure": cand.procedure,
-                "edge": list(e),
-                "description": cand.description,
-                "success_before": att.p_before,
-                "success_after": att.p_after,
-            },
-        )
-        g, result = cand.graph, res_c
-        _report(log, f"after step {len(chain.steps)}", result)
-        if on_accept is not None:
-            on_accept(chain, result, attempts)
-    return Outcome(initial, result, chain, attempts)
+            return best
+        self.log(f"  no verified candidate improved {e[0]} -> {e[1]}")
+        return None
 
-
-def _refine_edge(
-    g: AbstractGraph,
-    e: EdgeKey,
-    result: LearnResult,
-    factory: EdgeEnvFactory,
-    learn_config: LearnConfig,
-    config: RefineConfig,
-    log: Log,
-    attempts: list[Attempt],
-    step: int,
-    on_attempt: Callable[[list[Attempt]], None] | None,
-) -> tuple[Candidate, StepReport, LearnResult, Attempt] | None:
-    best: tuple[Candidate, StepReport, LearnResult, Attempt] | None = None
-    for out in candidates(g, e, result.rollouts[e], config.params):
-        if isinstance(out, CannotRefine):
-            log(f"  {out.procedure}: cannot refine ({out.reason})")
-            continue
+    def _try(self, cand: Candidate) -> Trial | None:
+        """Verify ``cand``; only if every obligation holds, train it and measure its route."""
         t0 = time.perf_counter()
-        before = baseline(result, g, out)
-        report = verify_step(g, out.graph, out.witness, config.verify_timeout_ms)
+        g, result = self.graph, self.result
+        before = baseline(result, g, cand)
+        rep = verify_step(g, cand.graph, cand.witness, self.config.verify_timeout_ms)
         att = Attempt(
-            step,
-            e,
-            out.procedure,
-            out.description,
-            report.ok,
-            failure=report.failure,
-            obligations=len(report.results),
-            verify_seconds=report.seconds,
+            len(self.chain.steps) + 1,
+            cand.edge,
+            cand.procedure,
+            cand.description,
+            rep.ok,
+            failure=rep.failure,
+            obligations=len(rep.results),
+            verify_seconds=rep.seconds,
             p_before=before,
-            route=out.route,
-            details=out.details,
+            route=cand.route,
+            details=cand.details,
         )
-        attempts.append(att)
-        if not report.ok:
-            log(f"  {out.procedure}: REJECTED by verification: {report.failure}")
-            if on_attempt:
-                on_attempt(attempts)
-            continue
-        log(
-            f"  {out.procedure}: verified ({len(report.results)} obligations, "
-            f"{report.seconds:.2f} s); training {', '.join(f'{a}->{b}' for a, b in out.train)}"
+        self.attempts.append(att)
+        if not rep.ok:
+            self.log(f"  {cand.procedure}: REJECTED by verification: {rep.failure}")
+            self.hooks.on_attempt(self, att)
+            return None
+        trained = ", ".join(f"{a}->{b}" for a, b in cand.train)
+        self.log(
+            f"  {cand.procedure}: verified ({len(rep.results)} obligations, "
+            f"{rep.seconds:.2f} s); training {trained}"
         )
-        res_c = learn(
-            config.learner,
-            out.graph,
-            factory,
-            learn_config,
-            reuse=reusable(result, g, out.graph, out.train),
+        res = self.learner.learn(
+            cand.graph, self.factory, reuse=reusable(result, g, cand.graph, cand.train)
         )
-        att.p_after = route_success(res_c, out.route, g)
-        att.timesteps = res_c.total_timesteps
+        att.p_after = route_success(res, cand.route, g)
+        att.timesteps = res.total_timesteps
         att.seconds = time.perf_counter() - t0
-        log(
-            f"  {out.procedure}: route success {att.p_after:.3f} (was {before:.3f}), "
-            f"end-to-end {res_c.end_to_end_p:.3f}"
+        self.log(
+            f"  {cand.procedure}: route success {att.p_after:.3f} (was {before:.3f}), "
+            f"end-to-end {res.end_to_end_p:.3f}"
         )
-        if on_attempt:
-            on_attempt(attempts)
-        if att.p_after >= config.threshold:
-            att.accepted = True
-            log(f"  accepted {out.procedure}: {out.description}")
-            return out, report, res_c, att
-        if att.p_after > before and (best is None or att.p_after > (best[3].p_after or 0.0)):
-            best = (out, report, res_c, att)
-    if best is not None and config.keep_best:
-        best[3].accepted = True
-        log(
-            f"  no candidate reached p = {config.threshold}; accepted the best verified one "
-            f"that improves the edge: {best[0].procedure} ({best[3].p_after:.3f} > "
-            f"{best[3].p_before:.3f})"
-        )
-        return best
-    log(f"  no verified candidate improved {e[0]} -> {e[1]}")
-    return None
+        self.hooks.on_attempt(self, att)
+        return Trial(cand, rep, res, att)
 
 
-def _report(log: Log, when: str, r: LearnResult) -> None:
+def report(log: Log, when: str, r: LearnResult) -> None:
     lo, hi = r.end_to_end_ci
     plo, phi = r.product_ci
     path = " -> ".join(r.best_path) if r.best_path else "none"
@@ -308,3 +356,19 @@ def _report(log: Log, when: str, r: LearnResult) -> None:
         f"[{when}] best path {path}; product of edge estimates {r.product:.3f} "
         f"[{plo:.3f}, {phi:.3f}]; end-to-end success {r.end_to_end_p:.3f} [{lo:.3f}, {hi:.3f}]"
     )
+
+
+def autospec(
+    graph: AbstractGraph,
+    factory: EdgeEnvFactory,
+    learner: LearnerLike,
+    config: RefineConfig,
+    log: Log = print,
+    hooks: RunHooks | None = None,
+) -> RefinementRun:
+    """Learn ``graph`` with ``learner``, then run the verified refinement loop on it."""
+    log(f"learning the coarse specification with {learner.name} ...")
+    initial = learner.learn(graph, factory)
+    return RefinementRun(
+        factory, learner, config, CertifiedChain(graph), initial, hooks=hooks, log=log
+    ).run()

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 import refine.loop as loop
-from refine.learn import LearnConfig
 from refine.loop import RefineConfig, autospec
 from refine.procedures import Candidate
 from spectrl.graph import AbstractGraph, EdgeKey
@@ -39,6 +38,18 @@ class FakeResult:
     total_timesteps: int = 0
 
 
+class FakeLearner:
+    """A learner that trains nothing: ``outcome(graph)`` says what learning gave."""
+
+    name = "fake"
+
+    def __init__(self, outcome: Any) -> None:
+        self.outcome = outcome
+
+    def learn(self, graph: AbstractGraph, factory: object, **kw: Any) -> Any:
+        return self.outcome(graph)
+
+
 def _graph() -> AbstractGraph:
     V = {"START": Region.box([0, 0], [2, 2]), "GOAL": Region.box([8, 8], [10, 10])}
     return AbstractGraph(2, V, {("START", "GOAL"): Region.universe(2)}, "START", {"GOAL"})
@@ -51,7 +62,7 @@ def test_an_unsound_candidate_is_rejected_and_never_trained(
     e = ("START", "GOAL")
     calls: list[AbstractGraph] = []
 
-    def fake_learn(name: str, graph: AbstractGraph, *a: Any, **k: Any) -> FakeResult:
+    def fake_learn(graph: AbstractGraph) -> FakeResult:
         calls.append(graph)
         return FakeResult(
             graph, {e: FakeRollouts(0.2 if len(calls) == 1 else 1.0)}, ("START", "GOAL")
@@ -73,10 +84,10 @@ def test_an_unsound_candidate_is_rejected_and_never_trained(
         (e,),
         "a goal that shrank",
     )
-    monkeypatch.setattr(loop, "learn", fake_learn)
     monkeypatch.setattr(loop, "candidates", lambda *a, **k: [bad, good])
     logs: list[str] = []
-    out = autospec(g, object(), LearnConfig(), RefineConfig(max_refinements=1), logs.append)  # type: ignore[arg-type]
+    fake = FakeLearner(fake_learn)
+    out = autospec(g, object(), fake, RefineConfig(max_refinements=1), logs.append)  # type: ignore[arg-type]
     first, second = out.attempts
     assert not first.verified and first.failure is not None
     assert (
@@ -92,16 +103,12 @@ def test_an_unsound_candidate_is_rejected_and_never_trained(
 def test_a_candidate_that_does_not_help_is_not_accepted(monkeypatch: pytest.MonkeyPatch) -> None:
     g = _graph()
     e = ("START", "GOAL")
-    monkeypatch.setattr(
-        loop,
-        "learn",
-        lambda name, graph, *a, **k: FakeResult(graph, {e: FakeRollouts(0.3)}, ("START", "GOAL")),
-    )
+    fake = FakeLearner(lambda graph: FakeResult(graph, {e: FakeRollouts(0.3)}, ("START", "GOAL")))
     V = dict(g.vertices)
     V["GOAL"] = Region.box([8, 8], [9, 10])
     c = Candidate("reach_refine", e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), "x")
     monkeypatch.setattr(loop, "candidates", lambda *a, **k: [c])
-    out = autospec(g, object(), LearnConfig(), RefineConfig(), lambda s: None)  # type: ignore[arg-type]
+    out = autospec(g, object(), fake, RefineConfig(), lambda s: None)  # type: ignore[arg-type]
     assert len(out.chain.steps) == 0 and out.attempts[0].verified and not out.attempts[0].accepted
 
 

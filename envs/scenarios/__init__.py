@@ -16,6 +16,7 @@ from envs.errors import LayoutError
 from envs.scenarios.base import Box, Regions, Scenario, box, complement_boxes
 from envs.scenarios.dirl import SPEC_FILES_9, SPEC_FILES_16, dirl9, dirl16
 from envs.scenarios.hundred import RANDOM_SPEC, hundred, random100_spec, random_hundred
+from envs.scenarios.ids import layout_seeded
 from envs.scenarios.paper9 import add9, avoid9, or9, past9, reach9
 from envs.scenarios.specs import SPEC_DIR, packaged_spec
 from spectrl.specfile import Spec, load_spec
@@ -60,7 +61,7 @@ def spec_for(name: str, key: str | None = None, *, seed: int | None = None) -> S
     file; ``name:key`` or ``key`` picks one of several specs (``dirl9:spec3``; default the
     first); ``seed`` is random100's layout seed (default 0, as for its env id).
     """
-    from envs.registration import PANDA_ID, ROOMS_IDS
+    from envs.scenarios.ids import PANDA_ID, ROOMS_IDS
 
     if name.endswith(".toml") and Path(name).is_file():
         return load_spec(name)
@@ -96,6 +97,7 @@ __all__ = [
     "dirl16",
     "get_scenario",
     "hundred",
+    "layout_seeded",
     "or9",
     "past9",
     "random100_spec",

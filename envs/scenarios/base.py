@@ -154,7 +154,7 @@ class Scenario:
     @property
     def env_id(self) -> str | None:
         """The registered Gymnasium id of this scenario (None if it has none)."""
-        from envs.registration import ROOMS_IDS
+        from envs.scenarios.ids import ROOMS_IDS
 
         base = "random100" if self.name.startswith("random100") else self.name
         return next((i for i, n in ROOMS_IDS.items() if n == base), None)

@@ -11,12 +11,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from refine.learn.config import LearnConfig
-
-if TYPE_CHECKING:
-    from refine.learn.trainer import EdgeTrainer
+from refine.learn.jobs import EdgeJob
+from refine.learn.policy import EdgePolicy
 
 #: a check must beat the best earlier one by this much to count as an improvement
 MIN_DELTA = 0.01
@@ -30,6 +29,16 @@ class Check:
     timesteps: int
     p_hat: float
     train_hits: int
+
+
+class EdgeTrainer(Protocol):
+    """What a callback sees of :class:`refine.learn.trainer.EdgeTrainer`."""
+
+    job: EdgeJob
+    policy: EdgePolicy
+    timesteps: int
+
+    def never_reached(self) -> bool: ...
 
 
 class TrainCallback:

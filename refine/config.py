@@ -1,0 +1,110 @@
+"""The options of one AutoSpec run, in one serialisable record.
+
+:class:`RunConfig` is what ``python -m refine run`` parses, what the Python API takes, what the
+run directory and the certified export record, and what a resumed run restores: one set of
+defaults for the CLI and the library.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from refine.learn import LearnConfig, get_config
+from refine.loop import RefineConfig
+from refine.procedures import Params
+from spectrl.errors import AutoSpecError
+
+LEARNERS = ("dirl", "lsts")
+PPO_CONFIGS = ("fast", "paper")
+SHAPINGS = ("center", "region")
+
+
+def _opt(default: Any, help: str) -> Any:
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Every option of a run (``python -m refine run --help`` shows the same text)."""
+
+    learner: str = _opt("dirl", "the learner: dirl or lsts")
+    threshold: float = _opt(0.99, "success probability an edge must reach (paper: 0.99)")
+    timesteps: int = _opt(40_000, "most PPO timesteps per edge")
+    n_eval: int = _opt(300, "rollouts per edge estimate and end-to-end evaluation (paper: 1000)")
+    ppo: str = _opt("fast", "PPO configuration: 'fast' (batched) or 'paper'")
+    max_refinements: int = _opt(5, "most refinement steps to accept")
+    shaping: str = _opt("center", "edge reward: progress to the target's centre, or to the region")
+    deterministic: bool = _opt(False, "evaluate with deterministic actions (default: sample)")
+    patience: int = _opt(0, "stop an edge after this many checks without improvement (0: never)")
+    avoid_k: int = _opt(10, "AvoidRefine's tail length k")
+    margin: float = _opt(0.5, "grow each hull by this much (sound: intersected with the original)")
+    seed: int = _opt(0, "makes the run reproducible")
+    threads: int = _opt(1, "torch threads (1 is fastest for small MLPs on few cores)")
+
+    def __post_init__(self) -> None:
+        if self.learner not in LEARNERS:
+            raise AutoSpecError(f"unknown learner {self.learner!r}; known: {list(LEARNERS)}")
+        if self.shaping not in SHAPINGS:
+            raise AutoSpecError(f"unknown shaping {self.shaping!r}; known: {list(SHAPINGS)}")
+        for key in ("timesteps", "n_eval", "threads"):
+            if getattr(self, key) < 1:
+                raise AutoSpecError(f"{key} must be >= 1, got {getattr(self, key)}")
+        for key in ("patience", "avoid_k", "max_refinements"):
+            if getattr(self, key) < 0:
+                raise AutoSpecError(f"{key} must be >= 0, got {getattr(self, key)}")
+        get_config(self.ppo)
+        self.refine_config()
+
+    def learn_config(self, *, log_dir: str | None = None, progress: bool = False) -> LearnConfig:
+        ppo: Any = self.ppo
+        if self.threads != 1:
+            ppo = dataclasses.replace(get_config(self.ppo), torch_threads=self.threads)
+        return LearnConfig(
+            ppo=ppo,
+            edge_timesteps=self.timesteps,
+            n_eval=self.n_eval,
+            n_path_eval=self.n_eval,
+            n_check=min(200, self.n_eval),
+            seed=self.seed,
+            progress=progress,
+            log_dir=log_dir,
+            shaping=self.shaping,
+            deterministic=self.deterministic,
+            patience=self.patience or None,
+        )
+
+    def refine_config(self) -> RefineConfig:
+        return RefineConfig(
+            threshold=self.threshold,
+            params=Params(avoid_k=self.avoid_k, margin=self.margin),
+            max_refinements=self.max_refinements,
+        )
+
+    def replace(self, **changes: Any) -> RunConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_json(cls, doc: Any, where: str = "run options") -> RunConfig:
+        if not isinstance(doc, dict):
+            raise AutoSpecError(f"{where}: expected a table of options, got {type(doc).__name__}")
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(doc) - set(known))
+        if unknown:
+            raise AutoSpecError(f"{where}: unknown options {unknown}; known: {sorted(known)}")
+        for k, v in doc.items():
+            want = type(known[k].default)
+            if not _is_a(v, want):
+                raise AutoSpecError(f"{where}: {k} must be a {want.__name__}, got {v!r}")
+        return cls(**doc)
+
+
+def _is_a(value: Any, want: type) -> bool:
+    """JSON's types: a bool is not an int, an int is a float."""
+    if isinstance(value, bool) or want is bool:
+        return isinstance(value, bool) and want is bool
+    return isinstance(value, want) or (want is float and isinstance(value, int))
