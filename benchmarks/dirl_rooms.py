@@ -48,12 +48,13 @@ def main() -> None:
     import torch
 
     import envs
+    from envs.scenarios import spec_for
     from refine.learn import LearnConfig, learn
     from spectrl.atomic import atomic_write_text
 
     import_seconds = time.perf_counter() - t_import
     torch.set_num_threads(1)
-    graph = envs.scenario_graph("dirl9", args.spec)
+    graph = spec_for(f"dirl9:{args.spec}").compile()
     factory = envs.edge_env_factory("dirl9")
     config = LearnConfig(ppo=args.ppo, edge_timesteps=args.edge_timesteps,
                          keep_best=not args.no_keep_best)

@@ -1,7 +1,7 @@
 """PPO edge-training speed and success of every PPO configuration, in one run.
 
-Each configuration trains the 9-rooms edges ``init -> R02`` (DiRL's 9-rooms, up through two
-doors) and ``init -> R20`` (right through two doors) for the same number of timesteps, once per
+Each configuration trains the 9-rooms edges ``START -> R02`` (DiRL's 9-rooms, up through two
+doors) and ``START -> R20`` (right through two doors) for the same number of timesteps, once per
 seed; after every chunk the edge is evaluated with
 ``--rollouts`` deterministic rollouts (fresh start states per checkpoint). Steps/second count
 training time only (``model.learn``), not the evaluations; the reported figure is the median
@@ -15,7 +15,7 @@ over all checkpoints. The pooled intervals treat the seeds' rollouts as one
 sample, so they understate the between-seed spread: read ``per_seed`` too.
 
 Run: ``python benchmarks/learn_speed.py [--seeds 3] [--timesteps N] [--configs paper,fast]
-[--edges init-R02,init-R20]``
+[--edges START-R02,START-R20]``
 -> ``benchmarks/results/learn_speed.json`` (with the load average before and after each run;
 measure on an idle machine).
 """
@@ -37,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 import torch
 
 import envs
+from envs.scenarios import spec_for
 from refine.learn import LearnConfig, PPOConfig, Session, wilson_interval
 from refine.learn.ppo import CONFIGS
 from spectrl.atomic import atomic_write_text
@@ -59,8 +60,8 @@ def load() -> list[float]:
 
 
 def run_one(config: PPOConfig, timesteps: int, chunk: int, seed: int, rollouts: int,
-            edge: tuple[str, str] = ("init", "R02")) -> dict[str, Any]:
-    graph = envs.scenario_graph("dirl9", "spec3")
+            edge: tuple[str, str] = ("START", "R02")) -> dict[str, Any]:
+    graph = spec_for("dirl9:spec3").compile()
     factory = envs.edge_env_factory("dirl9")
     s = Session("bench", graph, factory, LearnConfig(ppo=config, n_check=rollouts, seed=seed))
     s.set_starts(graph.source, None)
@@ -142,8 +143,8 @@ def main() -> None:
     ap.add_argument("--chunk", type=int, default=8192)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--rollouts", type=int, default=500)
-    ap.add_argument("--edges", default="init-R02,init-R20",
-                    help="edges out of init, comma-separated (u-v)")
+    ap.add_argument("--edges", default="START-R02,START-R20",
+                    help="edges out of START, comma-separated (u-v)")
     ap.add_argument("--configs", default=",".join([*CONFIGS, *CANDIDATES]))
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "learn_speed.json"))
     args = ap.parse_args()

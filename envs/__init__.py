@@ -4,7 +4,7 @@ paper's scenarios, the randomized 100-rooms generator and the Panda arm with an 
 Importing the package registers the ``autospec/...`` ids (see :mod:`envs.registration`).
 """
 
-from envs.adapters import PandaEdgeEnvFactory, RoomsEdgeEnvFactory, edge_env_factory, scenario_graph
+from envs.adapters import PandaEdgeEnvFactory, RoomsEdgeEnvFactory, edge_env_factory
 from envs.edge import EdgeEnvFactory, FactoryBase, Prefix, PrefixEdge, ReplayEdgeEnvFactory
 from envs.errors import EnvError, LayoutError
 from envs.gym_replay import GymReplayFactory, GymReplayVecEnv
@@ -49,7 +49,6 @@ __all__ = [
     "get_scenario",
     "grid_layout",
     "register_all",
-    "scenario_graph",
     "scenario_names",
     "step_states",
 ]

@@ -13,15 +13,29 @@ from envs.edge import FactoryBase
 from envs.errors import EnvError
 from envs.rooms.dynamics import observations
 from envs.rooms.layout import RoomsLayout
+from envs.rooms.sampling import RegionSampler, as_boxes
 from envs.rooms.vec_env import RoomsVecEnv
-from envs.scenarios import Scenario, get_scenario
+from envs.scenarios import PANDA_SPEC_FILE, Scenario, get_scenario
 from envs.scenarios.ids import PANDA_NAMES
+from envs.scenarios.specs import packaged_spec
 from envs.types import FloatArray, Sampler, TaskFn
-from spectrl.graph import AbstractGraph
+from spectrl.regions import Region
+
+
+class FixedStart:
+    """Every run starts at one point."""
+
+    def __init__(self, point: FloatArray) -> None:
+        self.point = np.asarray(point, np.float64)
+
+    def __call__(self, rng: np.random.Generator, n: int) -> FloatArray:
+        out: FloatArray = np.tile(self.point, (n, 1))
+        return out
 
 
 class RoomsEdgeEnvFactory(FactoryBase):
-    """Batched rooms envs (:class:`RoomsVecEnv`) for edge training and rollouts."""
+    """Batched rooms envs (:class:`RoomsVecEnv`) for edge training and rollouts; runs out of the
+    source start from ``initial`` (a sampler, e.g. :class:`~envs.rooms.sampling.RegionSampler`)."""
 
     def __init__(self, layout: RoomsLayout, initial: Sampler, horizon: int | None = None) -> None:
         self.layout = layout
@@ -34,16 +48,17 @@ class RoomsEdgeEnvFactory(FactoryBase):
         )
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, horizon: int | None = None) -> RoomsEdgeEnvFactory:
-        sampler = scenario.start_sampler()
+    def from_scenario(
+        cls, scenario: Scenario, horizon: int | None = None, initial: Region | None = None
+    ) -> RoomsEdgeEnvFactory:
+        """Starts uniform over the free part of ``initial`` (default: the scenario spec's
+        initial region; the layout's default start if it has none)."""
+        sampler: Sampler | None = (
+            RegionSampler(scenario.layout, initial) if initial is not None
+            else scenario.start_sampler()
+        )
         if sampler is None:
-            start = np.asarray(scenario.layout.start_point, np.float64)
-
-            def fixed(rng: np.random.Generator, n: int) -> FloatArray:
-                out: FloatArray = np.tile(start, (n, 1))
-                return out
-
-            sampler = fixed
+            sampler = FixedStart(np.asarray(scenario.layout.start_point, np.float64))
         return cls(scenario.layout, sampler, horizon)
 
     def initial_states(self, rng: np.random.Generator, n: int) -> FloatArray:
@@ -93,7 +108,13 @@ class PandaEdgeEnvFactory(FactoryBase):
     ``START`` box; ``bounds`` is the workspace.
     """
 
-    def __init__(self, horizon: int = 100, max_step: float = 0.03, margin: float = 0.01) -> None:
+    def __init__(
+        self,
+        horizon: int = 100,
+        max_step: float = 0.03,
+        margin: float = 0.01,
+        initial: Region | None = None,
+    ) -> None:
         from envs.panda.env import WORKSPACE
 
         super().__init__(
@@ -101,8 +122,14 @@ class PandaEdgeEnvFactory(FactoryBase):
         )
         self.max_step = float(max_step)
         self.margin = float(margin)
-        start = get_start_box()
-        self.start_lo, self.start_hi = start
+        if initial is None:
+            spec = packaged_spec(PANDA_SPEC_FILE)
+            initial = spec.regions[spec.initial or "START"]
+        boxes = as_boxes(initial)
+        if boxes is None or len(boxes) != 1:
+            raise EnvError("the Panda spec's initial region must be one box")
+        (lo, hi), = boxes
+        self.start_lo, self.start_hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
         self._arm: Any = None
 
     @property
@@ -161,16 +188,6 @@ class PandaEdgeEnvFactory(FactoryBase):
             self._arm = None
 
 
-def get_start_box() -> tuple[FloatArray, FloatArray]:
-    """The Panda spec's ``START`` box (``lo``, ``hi``)."""
-    from envs.scenarios.specs import boxes_of, packaged_spec
-
-    ((lo, hi),) = boxes_of(packaged_spec("panda_wall.toml"), "START")
-    return np.asarray(lo, np.float64), np.asarray(hi, np.float64)
-
-
-
-
 def _scenario(name_or_id: str | Scenario, **kwargs: Any) -> Scenario:
     if isinstance(name_or_id, Scenario):
         return name_or_id
@@ -181,28 +198,18 @@ def _scenario(name_or_id: str | Scenario, **kwargs: Any) -> Scenario:
 
 
 def edge_env_factory(
-    scenario: str | Scenario, horizon: int | None = None, **kwargs: Any
+    scenario: str | Scenario,
+    horizon: int | None = None,
+    *,
+    initial: Region | None = None,
+    **kwargs: Any,
 ) -> RoomsEdgeEnvFactory | PandaEdgeEnvFactory:
     """The learners' env factory for a scenario: a rooms scenario (name, registered gymnasium id
     such as ``autospec/NineRooms-v0``, or a :class:`Scenario`; ``kwargs`` go to
     ``get_scenario``) or the Panda arm (``panda_wall``, ``autospec/PandaWall-v0``; ``kwargs``
-    go to :class:`PandaEdgeEnvFactory`)."""
+    go to :class:`PandaEdgeEnvFactory`). ``initial``: the region runs out of the graph's source
+    start in (default: the scenario spec's ``initial``)."""
     if isinstance(scenario, str) and scenario in PANDA_NAMES:
-        return PandaEdgeEnvFactory(**({} if horizon is None else {"horizon": horizon}), **kwargs)
-    return RoomsEdgeEnvFactory.from_scenario(_scenario(scenario, **kwargs), horizon)
-
-
-def scenario_graph(scenario: str | Scenario, spec: str | None = None) -> AbstractGraph:
-    """Compile one of a scenario's specs (key of ``scenario.specs``; default the first) to an
-    abstract graph whose source is the scenario's start region."""
-    from spectrl.compile import compile_formula
-    from spectrl.parser import parse_formula
-    from spectrl.regions import Region
-
-    sc = _scenario(scenario)
-    key = spec if spec is not None else next(iter(sc.specs))
-    if key not in sc.specs:
-        raise EnvError(f"scenario {sc.name!r} has no spec {key!r}; known: {sorted(sc.specs)}")
-    regions = {name: Region.boxes(boxes) for name, boxes in sc.regions.items()}
-    init = regions[sc.start_region] if sc.start_region is not None else None
-    return compile_formula(parse_formula(sc.specs[key], regions), 2, init)
+        extra = {} if horizon is None else {"horizon": horizon}
+        return PandaEdgeEnvFactory(**extra, initial=initial, **kwargs)
+    return RoomsEdgeEnvFactory.from_scenario(_scenario(scenario, **kwargs), horizon, initial)

@@ -43,14 +43,16 @@ def resolve(target: str, seed: int = 0) -> Target:
                 f'{path}: the spec file names no environment; add `env = "<gymnasium id>"` '
                 "(see `python -m refine scenarios`)"
             )
-        return Target(path.stem, spec, spec.compile(), edge_env_factory(spec.env))
-    from envs.scenarios import spec_for
-
-    if layout_seeded(target):
-        spec, factory = spec_for(target, seed=seed), edge_env_factory(target, seed=seed)
+        env, name, extra = spec.env, path.stem, dict[str, int]()
     else:
-        spec, factory = spec_for(target), edge_env_factory(target)
-    return Target(target.replace("/", "_"), spec, spec.compile(), factory)
+        from envs.scenarios import spec_for
+
+        extra = {"seed": seed} if layout_seeded(target) else {}
+        spec = spec_for(target, seed=extra.get("seed"))
+        env, name = target, target.replace("/", "_")
+    # runs out of the source start in the spec's initial region, whatever the env's default
+    initial = spec.regions[spec.initial] if spec.initial else None
+    return Target(name, spec, spec.compile(), edge_env_factory(env, initial=initial, **extra))
 
 
 class RunDirHooks(RunHooks):

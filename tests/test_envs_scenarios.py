@@ -3,8 +3,6 @@ env's own move check, or BFS over the room graph)."""
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 import pytest
 
@@ -17,6 +15,7 @@ from envs.rooms.analysis import (
     room_reachable,
 )
 from envs.scenarios import get_scenario, random_hundred, scenario_names
+from spectrl.formula import formula_atoms
 
 
 def centre(box: tuple[tuple[float, ...], tuple[float, ...]]) -> np.ndarray:
@@ -45,8 +44,7 @@ def test_registry() -> None:
             for lo, hi in boxes:
                 assert len(lo) == len(hi) == 2 and all(a <= b for a, b in zip(lo, hi, strict=True))
             # every region referenced by a spec exists
-        words = {w for spec in sc.specs.values() for w in re.findall(r"[A-Za-z_0-9]+", spec)}
-        names = words - {"achieve", "ensuring", "avoid", "or"}
+        names = {a.name for spec in sc.specs.values() for a in formula_atoms(spec.formula)}
         assert names <= set(sc.regions), (name, names - set(sc.regions))
         # start states are free
         env = sc.make_env()

@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import envs
+from envs.scenarios import spec_for
 from refine.learn import (
     EdgeTask,
     EdgeTrainer,
@@ -136,7 +137,7 @@ def test_edge_task_reward_and_termination() -> None:
 # ---------------------------------------------------------------------------- learners
 @pytest.fixture(scope="module")
 def nine() -> tuple[AbstractGraph, envs.RoomsEdgeEnvFactory]:
-    return envs.scenario_graph("dirl9", "spec3"), envs.edge_env_factory("dirl9")
+    return spec_for("dirl9:spec3").compile(), envs.edge_env_factory("dirl9")
 
 
 @pytest.mark.parametrize("name", ["dirl", "lsts"])
@@ -158,7 +159,7 @@ def test_learner_end_to_end(
         assert res.end_to_end is not None and res.end_to_end.n == 16
         for z, sat in zip(res.end_to_end.trajectories, res.end_to_end.satisfied, strict=True):
             assert sat == satisfies(g, z)
-    assert "init" in res.starts
+    assert "START" in res.starts
     # one TensorBoard sub-run per trained edge, plus the learner's own scalars
     runs = {p.parent.name for p in tmp_path.rglob("events*")}  # type: ignore[attr-defined]
     assert {f"{a}-to-{b}" for a, b in res.rollouts} | {"learner"} <= runs
@@ -168,10 +169,10 @@ def test_learner_end_to_end(
 
 def test_same_seed_same_result(nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory]) -> None:
     g, f = nine
-    sub = g.replace(edges={("init", "R20"): g.edges[("init", "R20")]}, finals=["R20"])
+    sub = g.replace(edges={("START", "R20"): g.edges[("START", "R20")]}, finals=["R20"])
     a = learn(sub, f, "dirl", tiny_config(), seed=1)
     b = learn(sub, f, "dirl", tiny_config(), seed=1)
-    e = ("init", "R20")
+    e = ("START", "R20")
     assert a.timesteps == b.timesteps
     assert np.array_equal(a.rollouts[e].success, b.rollouts[e].success)
     for x, y in zip(a.rollouts[e].trajectories, b.rollouts[e].trajectories, strict=True):
@@ -185,9 +186,9 @@ def test_reuse_and_save_load(
     nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], tmp_path: object
 ) -> None:
     g, f = nine
-    sub = g.replace(edges={("init", "R20"): g.edges[("init", "R20")]}, finals=["R20"])
+    sub = g.replace(edges={("START", "R20"): g.edges[("START", "R20")]}, finals=["R20"])
     first = learn(sub, f, "dirl", tiny_config(), seed=2)
-    e = ("init", "R20")
+    e = ("START", "R20")
     first.save(tmp_path)  # type: ignore[arg-type]
     loaded = load_policies(tmp_path)  # type: ignore[arg-type]
     assert set(loaded) == {e} and loaded[e].timesteps == first.policies[e].timesteps
@@ -197,14 +198,14 @@ def test_reuse_and_save_load(
     assert again.reused == frozenset({e}) and again.timesteps[e] == 0
     assert again.rollouts[e].p_hat == first.rollouts[e].p_hat
     with pytest.raises(LearnError, match="not an edge"):
-        learn(sub, f, "dirl", tiny_config(), reuse={("R20", "init"): loaded[e]})
+        learn(sub, f, "dirl", tiny_config(), reuse={("R20", "START"): loaded[e]})
 
 
 def test_best_path_and_names(nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory]) -> None:
     g, _ = nine
-    est = {("init", "R02"): 0.9, ("R02", "R22"): 0.1, ("init", "R20"): 0.5, ("R20", "R22"): 0.5}
+    est = {("START", "R02"): 0.9, ("R02", "R22"): 0.1, ("START", "R20"): 0.5, ("R20", "R22"): 0.5}
     path, p = best_path(g, est)
-    assert path == ("init", "R20", "R22") and p == pytest.approx(0.25)
+    assert path == ("START", "R20", "R22") and p == pytest.approx(0.25)
     assert best_path(g, {}) == (None, 0.0)
     assert get_learner("LSTS", epsilon=0.2).name == "lsts"
     with pytest.raises(LearnError, match="unknown learner 'x'"):
@@ -233,9 +234,9 @@ def test_keep_best_restores_the_best_check(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     g, f = nine
-    e = ("init", "R20")
+    e = ("START", "R20")
     s = Session("dirl", g, f, tiny_config(edge_timesteps=1024, keep_best=keep_best))
-    s.set_starts("init", None)
+    s.set_starts("START", None)
     estimates = iter([0.5, 0.9, 0.2, 0.1])
     seen: list[dict[str, torch.Tensor]] = []
 
@@ -264,9 +265,9 @@ def test_jobs_and_policies_pickle(nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFa
     from refine.learn import EdgeJob, evaluate
 
     g, f = nine
-    sub = g.replace(edges={("init", "R20"): g.edges[("init", "R20")]}, finals=["R20"])
+    sub = g.replace(edges={("START", "R20"): g.edges[("START", "R20")]}, finals=["R20"])
     res = learn(sub, f, "dirl", tiny_config(), seed=2)
-    e = ("init", "R20")
+    e = ("START", "R20")
     pol = res.policies[e]
     job = Session("dirl", sub, f, tiny_config(seed=2)).job(e)
     back: EdgeJob = pickle.loads(pickle.dumps(job))

@@ -147,10 +147,8 @@ class RoomsLayout:
         )
         object.__setattr__(self, "start", (float(start[0]), float(start[1])))
         object.__setattr__(self, "target", (float(target[0]), float(target[1])))
-        from envs.rooms.dynamics import is_free  # local import: dynamics imports this module
-
-        if not bool(is_free(self, np.asarray([self.start], dtype=np.float64))[0]):
-            raise LayoutError(f"default start {self.start} is not in the free space")
+        if self.room_of(self.start_point) is None:
+            raise LayoutError(f"default start {self.start} is not inside a room")
         if not all(math.isfinite(c) for c in self.target_point):
             raise LayoutError(f"default target must be finite, got {self.target}")
 

@@ -16,10 +16,12 @@ import numpy as np
 from envs.errors import LayoutError
 from envs.rooms.analysis import chain_reachable
 from envs.rooms.layout import Door, Room, RoomsLayout, door_key, grid_layout
-from envs.scenarios.base import Box, Regions, Scenario, box
-from envs.scenarios.specs import boxes_of, packaged_spec, spec_toml
+from envs.scenarios.base import Box, Scenario, box
+from envs.scenarios.ids import ROOMS_IDS
+from envs.scenarios.specs import boxes_of, packaged_spec, spec_from_boxes, spec_toml
 from spectrl.specfile import Spec
 
+RANDOM_ID = next(i for i, n in ROOMS_IDS.items() if n == "random100")
 RANDOM_SPEC = ("achieve START; (achieve M1 or achieve M2); achieve MG; "
                "(achieve MG1 or achieve MG2); achieve GOAL")
 
@@ -141,10 +143,14 @@ def random_hundred(seed: int, *, n: int = 10, p_door: float = 0.5,
         raise LayoutError(f"no solvable door draw in {max_tries} tries (seed {seed})")
     layout = layout.with_doors(start=layout.room_center(start_room),
                                target=layout.room_center(goal_c))
-    regions: Regions = {k: (_block(layout, c),) for k, c in corners.items()}
+    regions = {k: (_block(layout, c),) for k, c in corners.items()}
+    name = f"random100_seed{seed}"
+    description = f"randomized 100-rooms layout, seed {seed}"
+    spec = spec_from_boxes(name, regions, RANDOM_SPEC, env=RANDOM_ID, initial="START",
+                           description=description, coords=("x", "y"))
     return Scenario(
-        f"random100_seed{seed}", layout, regions, {"main": RANDOM_SPEC},
-        description=f"randomized 100-rooms layout, seed {seed}",
+        name, layout, {"main": spec},
+        description=description,
         failure_mode="random walls make some edges (typically MG -> MG1/MG2) long or blocked",
         refinement="AddRefine / ReachRefine on bottleneck edges, OrRefine / branch switching",
         facts={"corners": corners, "door_draws": draws, "seed": int(seed),
@@ -155,7 +161,7 @@ def random_hundred(seed: int, *, n: int = 10, p_door: float = 0.5,
 
 def random100_spec(seed: int, **kwargs: object) -> Spec:
     """The coarse spec of ``random_hundred(seed, **kwargs)`` (generated from its regions)."""
-    return random_hundred(seed, **kwargs).to_spec()  # type: ignore[arg-type]
+    return random_hundred(seed, **kwargs).spec  # type: ignore[arg-type]
 
 
 def random100_spec_text(seed: int) -> str:
@@ -173,6 +179,6 @@ def random100_spec_text(seed: int) -> str:
         f"Expected refinement: {sc.refinement}.",
     ]
     used = {k: v for k, v in sc.regions.items() if not k.startswith("NOT_")}
-    return spec_toml(sc.name, used, sc.spec, env=sc.env_id, initial=sc.start_region,
+    return spec_toml(sc.name, used, RANDOM_SPEC, env=sc.env_id, initial=sc.start_region,
                      description=sc.description, coords=("x", "y"), header=header)
 
