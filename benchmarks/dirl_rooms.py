@@ -37,12 +37,19 @@ def main() -> None:
     ap.add_argument("--spec", default="spec3")
     ap.add_argument("--ppo", default="fast")
     ap.add_argument("--edge-timesteps", type=int, default=100_000)
-    ap.add_argument("--give-up", type=int, default=None,
-                    help="LearnConfig.give_up (default: LearnConfig's; 0: never give up early)")
+    ap.add_argument(
+        "--give-up",
+        type=int,
+        default=None,
+        help="LearnConfig.give_up (default: LearnConfig's; 0: never give up early)",
+    )
     ap.add_argument("--no-keep-best", action="store_true")
     ap.add_argument("--learner", choices=("dirl", "lsts"), default="dirl")
-    ap.add_argument("--out", default=None,
-                    help="default: benchmarks/results/dirl_rooms.json (lsts: lsts_rooms.json)")
+    ap.add_argument(
+        "--out",
+        default=None,
+        help="default: benchmarks/results/dirl_rooms.json (lsts: lsts_rooms.json)",
+    )
     args = ap.parse_args()
     t_import = time.perf_counter()
     import torch
@@ -56,8 +63,9 @@ def main() -> None:
     torch.set_num_threads(1)
     graph = spec_for(f"dirl9:{args.spec}").compile()
     factory = envs.edge_env_factory("dirl9")
-    config = LearnConfig(ppo=args.ppo, edge_timesteps=args.edge_timesteps,
-                         keep_best=not args.no_keep_best)
+    config = LearnConfig(
+        ppo=args.ppo, edge_timesteps=args.edge_timesteps, keep_best=not args.no_keep_best
+    )
     if args.give_up is not None:
         config = config.replace(give_up=args.give_up or None)
     runs = []
@@ -67,15 +75,25 @@ def main() -> None:
         r = learn(graph, factory, args.learner, config, seed=seed)
         secs = time.perf_counter() - t0
         row = {
-            "seed": seed, "seconds": secs, "timesteps": r.total_timesteps,
+            "seed": seed,
+            "seconds": secs,
+            "timesteps": r.total_timesteps,
             "load_average_1min": [round(load0, 2), round(os.getloadavg()[0], 2)],
-            "eval_steps": r.eval_steps, "best_path": r.best_path,
-            "product": r.product, "product_ci": r.product_ci,
-            "end_to_end": r.end_to_end_p, "end_to_end_ci": r.end_to_end_ci,
+            "eval_steps": r.eval_steps,
+            "best_path": r.best_path,
+            "product": r.product,
+            "product_ci": r.product_ci,
+            "end_to_end": r.end_to_end_p,
+            "end_to_end_ci": r.end_to_end_ci,
             "reached_0.95": r.end_to_end_p >= 0.95,
-            "edges": {f"{u}->{v}": {"p_hat": ro.p_hat, "timesteps": r.timesteps[(u, v)],
-                                    "seconds": r.seconds[(u, v)]}
-                      for (u, v), ro in r.rollouts.items()},
+            "edges": {
+                f"{u}->{v}": {
+                    "p_hat": ro.p_hat,
+                    "timesteps": r.timesteps[(u, v)],
+                    "seconds": r.seconds[(u, v)],
+                }
+                for (u, v), ro in r.rollouts.items()
+            },
         }
         runs.append(row)
         print(json.dumps(row), flush=True)
@@ -84,15 +102,22 @@ def main() -> None:
         return sum(float(x[k]) for x in runs) / len(runs)
 
     out = {
-        "benchmark": "dirl_rooms", "learner": args.learner, "scenario": "dirl9", "spec": args.spec,
+        "benchmark": "dirl_rooms",
+        "learner": args.learner,
+        "scenario": "dirl9",
+        "spec": args.spec,
         "formula": envs.get_scenario("dirl9").specs[args.spec],
         "config": config.to_json(),
-        "machine": {"python": platform.python_version(), "torch": torch.__version__,
-                    "torch_threads": torch.get_num_threads()},
+        "machine": {
+            "python": platform.python_version(),
+            "torch": torch.__version__,
+            "torch_threads": torch.get_num_threads(),
+        },
         "import_seconds": import_seconds,
         "runs": runs,
         "all_reached_0.95": all(x["reached_0.95"] for x in runs),
-        "mean_seconds": mean("seconds"), "mean_timesteps": mean("timesteps"),
+        "mean_seconds": mean("seconds"),
+        "mean_timesteps": mean("timesteps"),
         "mean_end_to_end": mean("end_to_end"),
         "reference": "keyshor/dirl (ARS): 0.41-0.55 M samples, 86-115 s on a similar machine",
     }

@@ -77,8 +77,11 @@ def bench_panda(n: int = 2_000) -> float:
 
 def main() -> None:
     results: dict[str, Any] = {
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                    "numpy": np.__version__},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+        },
         "rooms_single_steps_per_s": round(bench_single()),
         "rooms_batched_steps_per_s": {str(n): round(bench_vec(n)) for n in (64, 512, 4096)},
         "panda_steps_per_s": round(bench_panda()),

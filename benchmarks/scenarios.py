@@ -50,8 +50,7 @@ def run_one(name: str, seed: int, runs: Path) -> dict[str, Any]:
 
         shutil.rmtree(out)
     extra, why = BUDGETS.get(name, ([], "CLI defaults"))
-    argv = ["run", name, "--seed", str(seed), "--out", str(out), "--no-progress", "--quiet",
-            *extra]
+    argv = ["run", name, "--seed", str(seed), "--out", str(out), "--no-progress", "--quiet", *extra]
     t0 = time.perf_counter()
     rc = cli(argv)
     seconds = time.perf_counter() - t0
@@ -104,8 +103,9 @@ def main() -> None:
     ap.add_argument("--only", nargs="*", default=list(SCENARIOS))
     ap.add_argument("--runs", type=Path, default=Path("/tmp/autospec-scenario-runs"))
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/scenarios.json")
-    ap.add_argument("--merge", action="store_true",
-                    help="keep the rows of the other scenarios already in --out")
+    ap.add_argument(
+        "--merge", action="store_true", help="keep the rows of the other scenarios already in --out"
+    )
     args = ap.parse_args()
     rows: list[dict[str, Any]] = []
     if args.merge and args.out.exists():
@@ -116,12 +116,20 @@ def main() -> None:
         for seed in range(args.seeds):
             row = run_one(name, seed, args.runs)
             rows.append(row)
-            procs = ", ".join(a["procedure"] + (f"[{'+'.join(a['parts'])}]" if a["parts"] else "")
-                              for a in row["accepted"]) or "-"
-            print(f"{name} seed {seed}: {row['initial_end_to_end']:.3f} -> "
-                  f"{row['final_end_to_end']:.3f}; accepted {procs}; "
-                  f"intended {'yes' if row['intended_accepted'] else 'NO'}; "
-                  f"{row['seconds']:.0f} s", flush=True)
+            procs = (
+                ", ".join(
+                    a["procedure"] + (f"[{'+'.join(a['parts'])}]" if a["parts"] else "")
+                    for a in row["accepted"]
+                )
+                or "-"
+            )
+            print(
+                f"{name} seed {seed}: {row['initial_end_to_end']:.3f} -> "
+                f"{row['final_end_to_end']:.3f}; accepted {procs}; "
+                f"intended {'yes' if row['intended_accepted'] else 'NO'}; "
+                f"{row['seconds']:.0f} s",
+                flush=True,
+            )
             _write(args.out, rows, time.perf_counter() - t_all)
 
 
@@ -132,8 +140,8 @@ def _write(path: Path, rows: list[dict[str, Any]], seconds: float) -> None:
         "benchmark": "scenarios",
         "description": __doc__.strip().splitlines()[0],
         "defaults": "python -m refine run: 40000 PPO timesteps per edge ('fast' PPO), 300 "
-                    "rollouts per edge and end-to-end, p = 0.99, centre shaping, stochastic "
-                    "evaluation, hull margin 0.5, AvoidRefine k = 10, at most 5 refinements",
+        "rollouts per edge and end-to-end, p = 0.99, centre shaping, stochastic "
+        "evaluation, hull margin 0.5, AvoidRefine k = 10, at most 5 refinements",
         "budgets": {k: {"options": v[0], "why": v[1]} for k, v in BUDGETS.items()},
         "python": platform.python_version(),
         "machine": platform.machine(),

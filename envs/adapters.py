@@ -54,7 +54,8 @@ class RoomsEdgeEnvFactory(FactoryBase):
         """Starts uniform over the free part of ``initial`` (default: the scenario spec's
         initial region; the layout's default start if it has none)."""
         sampler: Sampler | None = (
-            RegionSampler(scenario.layout, initial) if initial is not None
+            RegionSampler(scenario.layout, initial)
+            if initial is not None
             else scenario.start_sampler()
         )
         if sampler is None:
@@ -128,7 +129,7 @@ class PandaEdgeEnvFactory(FactoryBase):
         boxes = as_boxes(initial)
         if boxes is None or len(boxes) != 1:
             raise EnvError("the Panda spec's initial region must be one box")
-        (lo, hi), = boxes
+        ((lo, hi),) = boxes
         self.start_lo, self.start_hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
         self._arm: Any = None
 

@@ -94,7 +94,7 @@ Prefix = tuple[PrefixEdge, ...]
 @runtime_checkable
 class ReplayEdgeEnvFactory(EdgeEnvFactory, Protocol):
     """Optional extension of :class:`EdgeEnvFactory` for environments that cannot restore a
-    state (DESIGN.md §7). A factory with ``replays = True`` also accepts a :data:`Prefix` as
+    state (docs/DESIGN.md §7). A factory with ``replays = True`` also accepts a :data:`Prefix` as
     ``starts`` of :meth:`make`: each env then resets by resetting the underlying environment and
     replaying the prefix path policy, handing over to the edge policy once the prefix's last
     target is reached. The learners pass a prefix instead of a start sampler for every vertex

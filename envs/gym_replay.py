@@ -1,6 +1,6 @@
 """Edge environments for any Gymnasium environment, started by replaying the path policy.
 
-DESIGN.md §7: a third-party environment usually cannot restore a state, so an edge out of a
+docs/DESIGN.md §7: a third-party environment usually cannot restore a state, so an edge out of a
 vertex ``u`` other than the source is started by resetting the environment and running the path
 policy to ``u`` (the edge policies along the best path, each until its target region is reached)
 before handing over to the edge being trained or evaluated. Slower than restoring a state, but
@@ -23,8 +23,8 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices
 
 from envs.edge import FactoryBase, Prefix
-from envs.types import FloatArray, Sampler, TaskFn
-from envs.vecenv import EdgeVecEnv, Moved, ObsArray
+from envs.types import FloatArray, ObsArray, Sampler, TaskFn
+from envs.vecenv import EdgeVecEnv, Moved
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
 from spectrl.pathfollow import PathFollower

@@ -44,10 +44,14 @@ def scenario_pictures(name: str, outdir: Path, seed: int = 0) -> list[Path]:
     sc = get_scenario(name, **({"seed": seed} if name == "random100" else {}))
     label = sc.name
     specs = {k: sc.load_spec(k) for k in sc.specs}
-    formula = format_formula(next(iter(specs.values())).formula) if len(specs) == 1 else (
-        f"{len(specs)} specs: " + ", ".join(specs))
-    fig = sc.render(outdir / f"{label}.png", title=_title(label, sc.env_id, formula),
-                    label_rooms=True)
+    formula = (
+        format_formula(next(iter(specs.values())).formula)
+        if len(specs) == 1
+        else (f"{len(specs)} specs: " + ", ".join(specs))
+    )
+    fig = sc.render(
+        outdir / f"{label}.png", title=_title(label, sc.env_id, formula), label_rooms=True
+    )
     plt.close(fig)
     out = [outdir / f"{label}.png"]
     for key, spec in specs.items():
@@ -64,20 +68,41 @@ def _graph(spec: Spec, label: str, outdir: Path, key: str | None) -> Path:
 
 def panda_picture(spec: Spec, path: Path) -> Path:
     """Side view (y horizontal, z up) of the Panda spec's boxes."""
-    colours = {"START": "tab:green", "RED": "tab:red", "GREEN": "tab:olive", "WALL": "0.3",
-               "WORKSPACE": "none"}
+    colours = {
+        "START": "tab:green",
+        "RED": "tab:red",
+        "GREEN": "tab:olive",
+        "WALL": "0.3",
+        "WORKSPACE": "none",
+    }
     fig, ax = plt.subplots(figsize=(6, 5), dpi=110)
     try:
         for rname, reg in spec.regions.items():
             lo, hi = (tuple(float(v) for v in x) for x in reg.bounding_box())
             colour = colours.get(rname, "tab:blue")
-            ax.add_patch(Rectangle((lo[1], lo[2]), hi[1] - lo[1], hi[2] - lo[2],
-                                   facecolor=colour, alpha=0.35 if colour != "none" else 1,
-                                   edgecolor="black" if rname == "WORKSPACE" else colour,
-                                   linewidth=1.2, zorder=3 if rname == "RED" else 2))
+            ax.add_patch(
+                Rectangle(
+                    (lo[1], lo[2]),
+                    hi[1] - lo[1],
+                    hi[2] - lo[2],
+                    facecolor=colour,
+                    alpha=0.35 if colour != "none" else 1,
+                    edgecolor="black" if rname == "WORKSPACE" else colour,
+                    linewidth=1.2,
+                    zorder=3 if rname == "RED" else 2,
+                )
+            )
             if rname != "WORKSPACE":
-                ax.text((lo[1] + hi[1]) / 2, hi[2] + 0.01, rname, ha="center", va="bottom",
-                        fontsize=9, weight="bold", zorder=5)
+                ax.text(
+                    (lo[1] + hi[1]) / 2,
+                    hi[2] + 0.01,
+                    rname,
+                    ha="center",
+                    va="bottom",
+                    fontsize=9,
+                    weight="bold",
+                    zorder=5,
+                )
         (lo, hi) = (tuple(float(v) for v in x) for x in spec.regions["WORKSPACE"].bounding_box())
         ax.set_xlim(lo[1] - 0.02, hi[1] + 0.02)
         ax.set_ylim(0.0, hi[2] + 0.05)
@@ -96,8 +121,7 @@ def panda_picture(spec: Spec, path: Path) -> Path:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m envs.pictures", description=__doc__)
     parser.add_argument("outdir", type=Path)
-    parser.add_argument("--only", nargs="+", metavar="NAME",
-                        choices=[*scenario_names(), PANDA])
+    parser.add_argument("--only", nargs="+", metavar="NAME", choices=[*scenario_names(), PANDA])
     parser.add_argument("--seed", type=int, default=0, help="random100's layout seed")
     args = parser.parse_args(argv)
     for name in args.only or [*scenario_names(), PANDA]:

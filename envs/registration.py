@@ -26,8 +26,12 @@ def make_scenario_env(scenario: str, seed: int | None = None, **kwargs: Any) -> 
 def register_all() -> None:
     for env_id, scenario in ROOMS_IDS.items():
         if env_id not in gym.registry:
-            gym.register(env_id, entry_point="envs.registration:make_scenario_env",
-                         kwargs={"scenario": scenario}, disable_env_checker=False)
+            gym.register(
+                env_id,
+                entry_point="envs.registration:make_scenario_env",
+                kwargs={"scenario": scenario},
+                disable_env_checker=False,
+            )
     if PANDA_ID not in gym.registry:
         gym.register(PANDA_ID, entry_point="envs.panda.env:PandaWallEnv")
 

@@ -7,12 +7,21 @@ from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from numpy.typing import NDArray
 
 from envs.errors import EnvError
+from spectrl.types import BoolArray, FloatArray, IntArray, ObsArray
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
+__all__ = [
+    "BoolArray",
+    "Box",
+    "FloatArray",
+    "IntArray",
+    "ObsArray",
+    "Sampler",
+    "TaskFn",
+    "check_task_output",
+]
+
 #: a closed axis-aligned box ``(lo, hi)``
 Box = tuple[tuple[float, ...], tuple[float, ...]]
 
@@ -27,8 +36,7 @@ class TaskFn(Protocol):
 
     def __call__(
         self, prev_states: FloatArray, states: FloatArray, /
-    ) -> tuple[FloatArray, BoolArray]:
-        ...
+    ) -> tuple[FloatArray, BoolArray]: ...
 
 
 def check_task_output(out: object, n: int) -> tuple[FloatArray, BoolArray]:

@@ -24,9 +24,8 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
 from envs.errors import EnvError
-from envs.types import BoolArray, FloatArray, TaskFn, check_task_output
+from envs.types import BoolArray, FloatArray, ObsArray, TaskFn, check_task_output
 
-ObsArray = NDArray[np.float32]
 #: what one batch step of the environment returns: states, terminated, truncated, infos
 Moved = tuple[FloatArray, BoolArray, BoolArray, list[dict[str, Any]]]
 

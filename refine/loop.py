@@ -1,9 +1,10 @@
 """Algorithm 1 of the paper, where nothing unproven is ever trained or accepted.
 
 For each edge whose learned policy is below the threshold ``p``, the procedures' candidates are
-tried in order (SeqRefine, AddRefine, PastRefine, OrRefine). Each candidate is first verified —
-every obligation of DESIGN.md §5 discharged by z3 and certified — and only then trained (new and
-changed edges only; every other policy is reused and re-evaluated from its new start states).
+tried in order (SeqRefine, AddRefine, PastRefine, OrRefine). Each candidate is first verified
+(every obligation of docs/DESIGN.md §5 discharged by z3 and certified) and only then trained
+(new and changed edges only; every other policy is reused and re-evaluated from its new start
+states).
 The first candidate whose route reaches ``p`` is accepted; if none does, the best verified
 candidate that improves the edge is accepted and the log says so.
 

@@ -1,7 +1,7 @@
 """The four refinement procedures of AutoSpec, each returning a candidate ``(G_r, witness)``.
 
 None of them is trusted: the loop verifies every candidate (:func:`verify.witness.verify_step`)
-before it trains or accepts it. The constructions are the corrected ones of DESIGN.md §5 and
+before it trains or accepts it. The constructions are the corrected ones of docs/DESIGN.md §5 and
 ``proofs/Procedures.v``:
 
 * SeqRefine = ReachRefine (``β(u') ∩ hull(reached)``) + AvoidRefine (``β(e) \\ hull(tails)``),
@@ -29,8 +29,7 @@ from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
 from spectrl.regions import HullResult, Polytope, Region, hull
 from spectrl.regions.hull import Method
-
-Witness = dict[str, str | None]
+from verify.witness import Witness
 
 
 class Rollouts(Protocol):
@@ -90,7 +89,7 @@ class Params:
 
 
 def _coords(region: Region, params: Params) -> tuple[int, ...]:
-    """The coordinates a region constrains (DESIGN.md §3), unless the user named them."""
+    """The coordinates a region constrains (docs/DESIGN.md §3), unless the user named them."""
     if params.coords is not None:
         return params.coords
     used = sorted({j for p in region.pieces for a in p.A for j, v in enumerate(a) if v != 0})
@@ -250,7 +249,7 @@ def add_refine(g: AbstractGraph, e: EdgeKey, ro: Rollouts, params: Params = Para
     E = {k: r for k, r in g.edges.items() if k != e}
     E[(u, w)] = safe
     E[(w, v)] = safe
-    h: Witness = {x: x for x in g.vertices}
+    h: dict[str, str | None] = {x: x for x in g.vertices}
     h[w] = None
     return Candidate(
         "add_refine",
@@ -307,7 +306,7 @@ def past_refine(g: AbstractGraph, e: EdgeKey, ro: Rollouts, params: Params = Par
         E[(p, us)] = g.edges[(p, u)]
     E[(us, v)] = g.edges[e]
     finals = set(g.finals) | ({us} if u in g.finals else set())
-    h: Witness = {x: x for x in g.vertices}
+    h: dict[str, str | None] = {x: x for x in g.vertices}
     h[us] = u
     train = (*((p, us) for p in g.predecessors(u)), (us, v))
     return Candidate(
@@ -342,7 +341,7 @@ def or_refine(
         E = dict(g.edges)
         E[(u, c)] = g.edges[e]
         E[(c, v)] = g.edges[e].intersect(g.edges[(p, x)])
-        h: Witness = {y: y for y in g.vertices}
+        h: dict[str, str | None] = {y: y for y in g.vertices}
         h[c] = None
         out.append(
             Candidate(

@@ -2,7 +2,7 @@
 
 An LP decides strict separability first; then a hard-margin QP (separable) or a soft-margin QP
 (not separable) through cvxpy with Clarabel: OSQP hit its iteration limit on hard margins and
-returned ``optimal_inaccurate`` on soft ones in our measurements (DESIGN.md §6). The normal is
+returned ``optimal_inaccurate`` on soft ones in our measurements (docs/DESIGN.md §6). The normal is
 rounded to a short-rational grid and the offset is then set from the samples themselves, so the
 kept side provably contains the successful starts it claims to.
 """

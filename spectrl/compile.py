@@ -37,7 +37,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from spectrl.errors import SpecError
-from spectrl.formula import Achieve, Ensuring, Formula, Or, Seq, format_predicate, meet
+from spectrl.formula import (
+    Achieve,
+    Ensuring,
+    Formula,
+    FormulaWalker,
+    Or,
+    Seq,
+    format_predicate,
+    meet,
+)
 from spectrl.graph import AbstractGraph
 from spectrl.regions import Region
 
@@ -74,27 +83,30 @@ def compile_formula(
     if init.dim != dim:
         raise SpecError(f"the initial region has dimension {init.dim}, not {dim}")
     names = _Names({source_name})
-    frag = _build(formula, dim, names)
+    frag = _Build(dim, names).walk(formula)
     vertices = {source_name: init, **frag.vertices}
     edges = {(source_name if u is SRC else u, v): r for (u, v), r in frag.edges.items()}
     return AbstractGraph(dim, vertices, edges, source_name, frozenset(frag.finals))
 
 
-def _build(f: Formula, dim: int, names: _Names) -> _Fragment:
-    if isinstance(f, Achieve):
-        v = names.fresh(format_predicate(f.pred).replace(" ", ""))
-        return _Fragment({v: f.pred.denotation}, {(SRC, v): Region.universe(dim)}, [v])
-    if isinstance(f, Ensuring):
-        g = _build(f.body, dim, names)
+class _Build(FormulaWalker[_Fragment]):
+    def __init__(self, dim: int, names: _Names) -> None:
+        self.dim = dim
+        self.names = names
+
+    def walk_achieve(self, f: Achieve) -> _Fragment:
+        v = self.names.fresh(format_predicate(f.pred).replace(" ", ""))
+        return _Fragment({v: f.pred.denotation}, {(SRC, v): Region.universe(self.dim)}, [v])
+
+    def walk_ensuring(self, f: Ensuring, g: _Fragment) -> _Fragment:
         safe = f.pred.denotation
         return _Fragment(
             {v: meet(r, safe) for v, r in g.vertices.items()},
             {e: meet(r, safe) for e, r in g.edges.items()},
             g.finals,
         )
-    if isinstance(f, Seq):
-        a = _build(f.first, dim, names)
-        b = _build(f.second, dim, names)
+
+    def walk_seq(self, f: Seq, a: _Fragment, b: _Fragment) -> _Fragment:
         edges = dict(a.edges)
         for (u, v), r in b.edges.items():
             if u is SRC:
@@ -103,8 +115,6 @@ def _build(f: Formula, dim: int, names: _Names) -> _Fragment:
             else:
                 edges[(u, v)] = r
         return _Fragment({**a.vertices, **b.vertices}, edges, b.finals)
-    if isinstance(f, Or):
-        a = _build(f.left, dim, names)
-        b = _build(f.right, dim, names)
+
+    def walk_or(self, f: Or, a: _Fragment, b: _Fragment) -> _Fragment:
         return _Fragment({**a.vertices, **b.vertices}, {**a.edges, **b.edges}, a.finals + b.finals)
-    raise SpecError(f"not a formula: {f!r}")

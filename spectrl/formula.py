@@ -19,6 +19,7 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any, Generic, TypeVar
 
 from spectrl.errors import SpecError
 from spectrl.regions import Region
@@ -26,6 +27,7 @@ from spectrl.regions import Region
 #: words the formula syntax uses; they cannot name regions
 KEYWORDS = frozenset({"achieve", "reach", "ensuring", "avoid", "or", "not", "and"})
 NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+T = TypeVar("T")
 
 
 def check_name(name: str) -> str:
@@ -169,14 +171,18 @@ def meet(a: Region, b: Region) -> Region:
     return Region(a.dim, tuple(pieces))
 
 
-def atoms(p: Predicate) -> Iterator[Atom]:
-    if isinstance(p, Atom):
+def literals(p: Predicate) -> Iterator[Atom | Not]:
+    """The leaves of a predicate (atoms and negated atoms), left to right."""
+    if isinstance(p, Atom | Not):
         yield p
-    elif isinstance(p, Not):
-        yield p.atom
     else:
-        yield from atoms(p.left)
-        yield from atoms(p.right)
+        yield from literals(p.left)
+        yield from literals(p.right)
+
+
+def atoms(p: Predicate) -> Iterator[Atom]:
+    for lit in literals(p):
+        yield lit if isinstance(lit, Atom) else lit.atom
 
 
 def format_predicate(p: Predicate, level: int = 0) -> str:
@@ -264,36 +270,104 @@ def avoid(body: Formula, pred: Predicate) -> Ensuring:
     return Ensuring(body, ~pred)
 
 
-def formula_atoms(f: Formula) -> Iterator[Atom]:
-    if isinstance(f, Achieve):
-        yield from atoms(f.pred)
-    elif isinstance(f, Ensuring):
-        yield from formula_atoms(f.body)
-        yield from atoms(f.pred)
-    elif isinstance(f, Seq):
-        yield from formula_atoms(f.first)
-        yield from formula_atoms(f.second)
-    else:
-        yield from formula_atoms(f.left)
-        yield from formula_atoms(f.right)
+class FormulaWalker(Generic[T]):
+    """A bottom-up walk over a formula (pysmt's walkers): one method per node type, found in a
+    dispatch table, each given the results of the node's sub-formulas. The walk is iterative
+    (nesting depth cannot exhaust the stack) and visits sub-formulas left to right."""
+
+    def walk_achieve(self, f: Achieve) -> T:
+        raise NotImplementedError
+
+    def walk_ensuring(self, f: Ensuring, body: T) -> T:
+        raise NotImplementedError
+
+    def walk_seq(self, f: Seq, first: T, second: T) -> T:
+        raise NotImplementedError
+
+    def walk_or(self, f: Or, left: T, right: T) -> T:
+        raise NotImplementedError
+
+    def walk(self, formula: Formula) -> T:
+        table: dict[type, Any] = {
+            Achieve: self.walk_achieve,
+            Ensuring: self.walk_ensuring,
+            Seq: self.walk_seq,
+            Or: self.walk_or,
+        }
+        done: dict[int, T] = {}
+        stack: list[tuple[Formula, bool]] = [(formula, False)]
+        while stack:
+            f, expanded = stack.pop()
+            kids = _children(f)
+            if expanded or not kids:
+                fn = table.get(type(f))
+                if fn is None:
+                    raise SpecError(f"not a formula: {f!r}")
+                done[id(f)] = fn(f, *(done[id(k)] for k in kids))
+                continue
+            stack.append((f, True))
+            stack.extend((k, False) for k in reversed(kids))
+        return done[id(formula)]
 
 
-def format_formula(f: Formula, level: int = 0) -> str:
-    """Parseable text with minimal parentheses.
-
-    Levels: ``or`` 0, ``;`` 1, postfix ``ensuring`` / ``avoid`` 2. Both binary operators parse
-    left-associatively, so a right operand of the same operator gets parentheses and the text
-    parses back to the same tree.
-    """
-    if isinstance(f, Achieve):
-        return "achieve " + format_predicate(f.pred)
+def _children(f: Formula) -> tuple[Formula, ...]:
     if isinstance(f, Ensuring):
-        body = format_formula(f.body, 2)
-        if isinstance(f.pred, Not):
-            return f"{body} avoid {f.pred.atom.name}"
-        return f"{body} ensuring {format_predicate(f.pred)}"
+        return (f.body,)
     if isinstance(f, Seq):
-        text = f"{format_formula(f.first, 1)}; {format_formula(f.second, 2)}"
-        return f"({text})" if level > 1 else text
-    text = f"{format_formula(f.left, 0)} or {format_formula(f.right, 1)}"
-    return f"({text})" if level > 0 else text
+        return (f.first, f.second)
+    if isinstance(f, Or):
+        return (f.left, f.right)
+    return ()
+
+
+class _Atoms(FormulaWalker[list[Atom]]):
+    def walk_achieve(self, f: Achieve) -> list[Atom]:
+        return list(atoms(f.pred))
+
+    def walk_ensuring(self, f: Ensuring, body: list[Atom]) -> list[Atom]:
+        return [*body, *atoms(f.pred)]
+
+    def walk_seq(self, f: Seq, first: list[Atom], second: list[Atom]) -> list[Atom]:
+        return [*first, *second]
+
+    def walk_or(self, f: Or, left: list[Atom], right: list[Atom]) -> list[Atom]:
+        return [*left, *right]
+
+
+def formula_atoms(f: Formula) -> Iterator[Atom]:
+    """The atoms of ``f``, left to right (with repetitions)."""
+    yield from _Atoms().walk(f)
+
+
+#: binding levels of the text form: ``or`` 0, ``;`` 1, postfix ``ensuring``/``avoid`` 2
+_OR, _SEQ, _POSTFIX, _ATOM = 0, 1, 2, 3
+Text = tuple[str, int]
+
+
+def _at(text: Text, level: int) -> str:
+    """``text`` as an operand that must bind at least as tightly as ``level``."""
+    return f"({text[0]})" if text[1] < level else text[0]
+
+
+class _Format(FormulaWalker[Text]):
+    """Both binary operators parse left-associatively, so a right operand of the same operator
+    gets parentheses and the text parses back to the same tree."""
+
+    def walk_achieve(self, f: Achieve) -> Text:
+        return "achieve " + format_predicate(f.pred), _ATOM
+
+    def walk_ensuring(self, f: Ensuring, body: Text) -> Text:
+        if isinstance(f.pred, Not):
+            return f"{_at(body, _POSTFIX)} avoid {f.pred.atom.name}", _POSTFIX
+        return f"{_at(body, _POSTFIX)} ensuring {format_predicate(f.pred)}", _POSTFIX
+
+    def walk_seq(self, f: Seq, first: Text, second: Text) -> Text:
+        return f"{_at(first, _SEQ)}; {_at(second, _POSTFIX)}", _SEQ
+
+    def walk_or(self, f: Or, left: Text, right: Text) -> Text:
+        return f"{_at(left, _OR)} or {_at(right, _SEQ)}", _OR
+
+
+def format_formula(f: Formula) -> str:
+    """Parseable text with minimal parentheses."""
+    return _Format().walk(f)[0]

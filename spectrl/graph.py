@@ -85,9 +85,6 @@ class AbstractGraph:
     def predecessors(self, v: str) -> tuple[str, ...]:
         return tuple(u for (u, w) in self.edges if w == v)
 
-    def out_edges(self, u: str) -> list[EdgeKey]:
-        return [(u, v) for v in self._succ[u]]
-
     def topological_order(self) -> list[str] | None:
         """Vertices in topological order, or ``None`` if the graph has a cycle."""
         indeg = dict.fromkeys(self.vertices, 0)
@@ -132,16 +129,6 @@ class AbstractGraph:
                     colour[nxt] = 1
                     stack.append((nxt, iter(self._succ[nxt])))
         return None
-
-    def reachable_from(self, u: str) -> set[str]:
-        seen = {u}
-        todo = [u]
-        while todo:
-            for v in self._succ[todo.pop()]:
-                if v not in seen:
-                    seen.add(v)
-                    todo.append(v)
-        return seen
 
     # ----------------------------------------------------------------- functional updates
     def replace(

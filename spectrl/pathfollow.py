@@ -17,9 +17,7 @@ from numpy.typing import NDArray
 
 from spectrl.errors import LearnError
 from spectrl.regions import Region
-
-BoolArray = NDArray[np.bool_]
-IntArray = NDArray[np.int64]
+from spectrl.types import BoolArray, IntArray
 
 
 class PathFollower:

@@ -51,7 +51,18 @@ from __future__ import annotations
 import numpy as np
 
 from spectrl.errors import SpecError
-from spectrl.formula import Achieve, Atom, Conj, Ensuring, Formula, Not, Predicate, Seq
+from spectrl.formula import (
+    Achieve,
+    Atom,
+    Conj,
+    Ensuring,
+    Formula,
+    FormulaWalker,
+    Not,
+    Or,
+    Predicate,
+    Seq,
+)
 from spectrl.regions import Region
 
 
@@ -101,7 +112,7 @@ def _raw(pred: Predicate, X: np.ndarray) -> np.ndarray:
 def segment_table(f: Formula, trajectory: np.ndarray) -> np.ndarray:
     """``M[i, j]`` is ``[i, j] ⊨ f`` (``False`` below the diagonal)."""
     Z = _states(trajectory, f.dim)
-    return _bool(f, Z, np.triu(np.ones((len(Z), len(Z)), dtype=bool)), {})
+    return _Bool(Z).walk(f)
 
 
 def satisfies(f: Formula, trajectory: np.ndarray) -> bool:
@@ -109,18 +120,23 @@ def satisfies(f: Formula, trajectory: np.ndarray) -> bool:
     return bool(segment_table(f, trajectory)[0].any())
 
 
-def _bool(
-    f: Formula, Z: np.ndarray, upper: np.ndarray, memo: dict[Predicate, np.ndarray]
-) -> np.ndarray:
-    if isinstance(f, Achieve):
-        return upper & _member(f.pred, Z, memo)[None, :]
-    if isinstance(f, Ensuring):
-        return _bool(f.body, Z, upper, memo) & _all_in(_member(f.pred, Z, memo))
-    if isinstance(f, Seq):
-        a = _bool(f.first, Z, upper, memo).astype(float)
-        b = _bool(f.second, Z, upper, memo).astype(float)
-        return (a @ b) > 0.5
-    return _bool(f.left, Z, upper, memo) | _bool(f.right, Z, upper, memo)
+class _Bool(FormulaWalker[np.ndarray]):
+    def __init__(self, Z: np.ndarray) -> None:
+        self.Z = Z
+        self.upper = np.triu(np.ones((len(Z), len(Z)), dtype=bool))
+        self.memo: dict[Predicate, np.ndarray] = {}
+
+    def walk_achieve(self, f: Achieve) -> np.ndarray:
+        return self.upper & _member(f.pred, self.Z, self.memo)[None, :]
+
+    def walk_ensuring(self, f: Ensuring, body: np.ndarray) -> np.ndarray:
+        return body & _all_in(_member(f.pred, self.Z, self.memo))
+
+    def walk_seq(self, f: Seq, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+        return (first.astype(float) @ second.astype(float)) > 0.5
+
+    def walk_or(self, f: Or, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        return left | right
 
 
 def _member(p: Predicate, Z: np.ndarray, memo: dict[Predicate, np.ndarray]) -> np.ndarray:
@@ -141,7 +157,7 @@ def _all_in(inside: np.ndarray) -> np.ndarray:
 def robustness_table(f: Formula, trajectory: np.ndarray) -> np.ndarray:
     """``R[i, j]``: quantitative value of ``[i, j] ⊨ f`` (``-inf`` below the diagonal)."""
     Z = _states(trajectory, f.dim)
-    return _quant(f, Z, {})
+    return _Quant(Z).walk(f)
 
 
 def robustness(f: Formula, trajectory: np.ndarray) -> float:
@@ -149,27 +165,38 @@ def robustness(f: Formula, trajectory: np.ndarray) -> float:
     return float(robustness_table(f, trajectory)[0].max())
 
 
-def _quant(f: Formula, Z: np.ndarray, memo: dict[Predicate, np.ndarray]) -> np.ndarray:
-    n = len(Z)
-    lower = np.tril(np.ones((n, n), dtype=bool), -1)
-    if isinstance(f, Achieve):
-        R = np.broadcast_to(_rho(f.pred, Z, memo)[None, :], (n, n)).copy()
-    elif isinstance(f, Ensuring):
-        rho = _rho(f.pred, Z, memo)
+class _Quant(FormulaWalker[np.ndarray]):
+    def __init__(self, Z: np.ndarray) -> None:
+        self.Z = Z
+        n = len(Z)
+        self.lower = np.tril(np.ones((n, n), dtype=bool), -1)
+        self.memo: dict[Predicate, np.ndarray] = {}
+
+    def _below(self, R: np.ndarray) -> np.ndarray:
+        R[self.lower] = -np.inf
+        return R
+
+    def walk_achieve(self, f: Achieve) -> np.ndarray:
+        n = len(self.Z)
+        return self._below(np.broadcast_to(_rho(f.pred, self.Z, self.memo)[None, :], (n, n)).copy())
+
+    def walk_ensuring(self, f: Ensuring, body: np.ndarray) -> np.ndarray:
+        rho = _rho(f.pred, self.Z, self.memo)
+        n = len(self.Z)
         run = np.full((n, n), -np.inf)
         for i in range(n):
             run[i, i:] = np.minimum.accumulate(rho[i:])
-        R = np.minimum(_quant(f.body, Z, memo), run)
-    elif isinstance(f, Seq):
-        A = _quant(f.first, Z, memo)
-        B = _quant(f.second, Z, memo)
+        return self._below(np.minimum(body, run))
+
+    def walk_seq(self, f: Seq, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+        n = len(self.Z)
         R = np.full((n, n), -np.inf)
         for m in range(n):
-            R = np.maximum(R, np.minimum(A[:, m : m + 1], B[m : m + 1, :]))
-    else:
-        R = np.maximum(_quant(f.left, Z, memo), _quant(f.right, Z, memo))
-    R[lower] = -np.inf
-    return R
+            R = np.maximum(R, np.minimum(first[:, m : m + 1], second[m : m + 1, :]))
+        return self._below(R)
+
+    def walk_or(self, f: Or, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        return self._below(np.maximum(left, right))
 
 
 def _rho(p: Predicate, Z: np.ndarray, memo: dict[Predicate, np.ndarray]) -> np.ndarray:

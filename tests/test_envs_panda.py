@@ -113,9 +113,16 @@ def test_panda_edge_factory_matches_single_envs() -> None:
     new = f.set_targets(a, np.tile([0.5, 0.0, 0.45], (3, 1)))
     assert np.allclose(new[:, 3:], [0.5, 0.0, 0.45])
     with pytest.raises(EnvError, match="PandaVecEnv"):
-        f.states(envs.edge_env_factory("dirl9").make(
-            1, task=None, starts=np.array([[2.0, 2.0]]), target=np.array([2.0, 2.0]), seed=0,
-            max_episode_steps=5))
+        f.states(
+            envs.edge_env_factory("dirl9").make(
+                1,
+                task=None,
+                starts=np.array([[2.0, 2.0]]),
+                target=np.array([2.0, 2.0]),
+                seed=0,
+                max_episode_steps=5,
+            )
+        )
     f.close()
 
 
@@ -129,8 +136,9 @@ def test_panda_vec_env_task_and_auto_reset() -> None:
         sampler_calls.append(n)
         return np.tile([0.5, -0.22, 0.15], (n, 1))
 
-    v = PandaVecEnv(2, starts=sampler, target=np.array([0.5, 0.2, 0.15]), task=task,
-                    max_episode_steps=3, seed=0)
+    v = PandaVecEnv(
+        2, starts=sampler, target=np.array([0.5, 0.2, 0.15]), task=task, max_episode_steps=3, seed=0
+    )
     try:
         v.reset()
         _, rew, done, infos = v.step(np.zeros((2, 3), np.float32))
@@ -149,9 +157,15 @@ def test_panda_learns_end_to_end_with_a_tiny_budget() -> None:
 
     f = envs.edge_env_factory("panda_wall")
     g = spec_for("panda_wall").compile()
-    cfg = LearnConfig(ppo=PPOConfig(name="tiny", num_envs=4, n_steps=32, batch_size=64,
-                                    n_epochs=1), edge_timesteps=128, eval_every=128, n_check=4,
-                      n_eval=4, n_path_eval=4, edge_horizon=20)
+    cfg = LearnConfig(
+        ppo=PPOConfig(name="tiny", num_envs=4, n_steps=32, batch_size=64, n_epochs=1),
+        edge_timesteps=128,
+        eval_every=128,
+        n_check=4,
+        n_eval=4,
+        n_path_eval=4,
+        edge_horizon=20,
+    )
     res = learn(g, f, "dirl", cfg, seed=0)
     assert set(res.rollouts) <= set(g.edges) and res.rollouts
     for ro in res.rollouts.values():

@@ -99,4 +99,10 @@ def test_sb3_ppo_smoke() -> None:
     sc = envs.get_scenario("dirl9")
     vec = RoomsVecEnv(sc.layout, 8, max_episode_steps=20, seed=0)
     model = PPO("MlpPolicy", vec, n_steps=16, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
     model.learn(total_timesteps=256)
+    assert model.num_timesteps == 256  # two updates of 8 envs x 16 steps
+    after = model.policy.state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in after)  # the updates trained
+    act, _ = model.predict(vec.reset(), deterministic=True)
+    assert act.shape == (8, 2) and vec.action_space.contains(np.clip(act, -1, 1)[0])

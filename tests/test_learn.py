@@ -230,7 +230,8 @@ def test_give_up_on_a_dead_end(nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFacto
 
 @pytest.mark.parametrize("keep_best", [True, False])
 def test_keep_best_restores_the_best_check(
-    keep_best: bool, nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
+    keep_best: bool,
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     g, f = nine

@@ -58,8 +58,12 @@ class PointMass(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
 def factory(**kw: Any) -> GymReplayFactory:
     return GymReplayFactory(
-        PointMass, lambda o: np.asarray(o, np.float64), 2, 20,
-        (np.array([-10.0, -10.0]), np.array([10.0, 10.0])), **kw,
+        PointMass,
+        lambda o: np.asarray(o, np.float64),
+        2,
+        20,
+        (np.array([-10.0, -10.0]), np.array([10.0, 10.0])),
+        **kw,
     )
 
 
@@ -85,8 +89,14 @@ def test_protocol_and_vec_env_shapes() -> None:
     def task(prev: NDArray[np.float64], s: NDArray[np.float64]) -> Any:
         return -np.linalg.norm(s, axis=1), B.contains(s)
 
-    venv = f.make(n, task=task, starts=(prefix_edge(Const([1.0, 0.0])),),
-                  target=np.array([5.0, 5.0]), seed=7, max_episode_steps=4)
+    venv = f.make(
+        n,
+        task=task,
+        starts=(prefix_edge(Const([1.0, 0.0])),),
+        target=np.array([5.0, 5.0]),
+        seed=7,
+        max_episode_steps=4,
+    )
     assert isinstance(venv, GymReplayVecEnv)
     assert venv.observation_space.shape == (4,) and venv.action_space.shape == (2,)
     obs = venv.reset()
@@ -119,8 +129,14 @@ def test_protocol_and_vec_env_shapes() -> None:
 
 def test_failed_prefix_retries_then_starts_anyway() -> None:
     f = factory(max_replays=3)
-    venv = f.make(2, task=None, starts=(prefix_edge(Const([0.0, 0.0])),),
-                  target=np.zeros(2), seed=0, max_episode_steps=5)
+    venv = f.make(
+        2,
+        task=None,
+        starts=(prefix_edge(Const([0.0, 0.0])),),
+        target=np.zeros(2),
+        seed=0,
+        max_episode_steps=5,
+    )
     venv.reset()
     for k in range(2):
         assert venv.reset_infos[k]["replay"]["ok"] is False
@@ -150,8 +166,17 @@ def test_session_needs_the_path_to_a_vertex() -> None:
 
 def test_dirl_end_to_end_with_replay() -> None:
     f = factory(record_starts=True)
-    cfg = LearnConfig(ppo=TINY, edge_timesteps=256, eval_every=128, n_check=8, n_eval=16,
-                      n_path_eval=8, stop_at=None, patience=None, deterministic=False)
+    cfg = LearnConfig(
+        ppo=TINY,
+        edge_timesteps=256,
+        eval_every=128,
+        n_check=8,
+        n_eval=16,
+        n_path_eval=8,
+        stop_at=None,
+        patience=None,
+        deterministic=False,
+    )
     res = learn(GRAPH, f, "dirl", cfg, seed=0)
     e1, e2 = ("init", "A"), ("A", "B")
     assert set(res.rollouts) == {e1, e2} and set(res.policies) == {e1, e2}

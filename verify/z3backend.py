@@ -1,9 +1,9 @@
 """Decide ``P ⊆ Q`` exactly with z3 over the regions' short rationals.
 
 ``P ⊆ Q`` holds iff ``P(x) ∧ ¬Q(x)`` is unsatisfiable over the reals. Each piece of ``P`` is one
-query. The constraints are written as SMT-LIB text, which z3 parses ~6x faster than building the
-same terms through its Python API (DESIGN.md §6). A "not a subset" answer comes with z3's model,
-re-checked exactly with ``Fraction`` arithmetic before it is reported.
+query. The constraints are written as SMT-LIB text, which z3 parses ~6x faster than building
+the same terms through its Python API (docs/DESIGN.md §6). A "not a subset" answer comes with
+z3's model, re-checked exactly with ``Fraction`` arithmetic before it is reported.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from spectrl.regions import Polytope, Region, Row
 
 Verdict = Literal["subset", "not_subset", "unknown"]
 
-#: per-query timeout; z3's time is heavy-tailed on "not a subset" answers (DESIGN.md §6)
+#: per-query timeout; z3's time is heavy-tailed on "not a subset" answers (docs/DESIGN.md §6)
 DEFAULT_TIMEOUT_MS = 20_000
 
 

@@ -11,5 +11,13 @@ from envs.panda.env import (
     segment_hits_box,
 )
 
-__all__ = ["GREEN", "PANDA_REGIONS", "PANDA_SPEC", "RED", "WALL", "WORKSPACE", "PandaWallEnv",
-           "segment_hits_box"]
+__all__ = [
+    "GREEN",
+    "PANDA_REGIONS",
+    "PANDA_SPEC",
+    "RED",
+    "WALL",
+    "WORKSPACE",
+    "PandaWallEnv",
+    "segment_hits_box",
+]

@@ -28,11 +28,17 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pybullet as pb
-import pybullet_data
 from numpy.typing import NDArray
 
 from envs.errors import EnvError
+
+try:
+    import pybullet as pb
+    import pybullet_data
+except ImportError as exc:  # the Panda scenario is an optional extra
+    raise EnvError(
+        "the Panda scenario needs PyBullet; install it with: pip install -e '.[panda]'"
+    ) from exc
 from envs.scenarios.specs import avoided, boxes_of, packaged_spec
 from envs.types import FloatArray, Sampler, TaskFn, check_task_output
 from spectrl.formula import format_formula
@@ -46,7 +52,7 @@ SPEC_FILE = "panda_wall.toml"
 
 
 def _box3(name: str) -> Box3:
-    (lo, hi), = boxes_of(packaged_spec(SPEC_FILE), name)
+    ((lo, hi),) = boxes_of(packaged_spec(SPEC_FILE), name)
     return (lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2])
 
 
@@ -79,8 +85,10 @@ def complement_boxes_3d(outer: Box3, inner: Box3) -> tuple[Box3, ...]:
 #: file's, plus the derived ``NOT_WALL`` (the workspace minus the wall's interior).
 PANDA_REGIONS: dict[str, tuple[Box3, ...]] = {
     **{k: (_box3(k),) for k in packaged_spec(SPEC_FILE).regions},
-    **{f"NOT_{k}": complement_boxes_3d(WORKSPACE, _box3(k))
-       for k in avoided(packaged_spec(SPEC_FILE).formula)},
+    **{
+        f"NOT_{k}": complement_boxes_3d(WORKSPACE, _box3(k))
+        for k in avoided(packaged_spec(SPEC_FILE).formula)
+    },
 }
 
 
@@ -130,7 +138,8 @@ class PandaWallEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.margin = float(margin)
         self.start_source = start
         self.default_target = np.asarray(
-            target if target is not None else np.mean(np.asarray(GREEN), axis=0), np.float64)
+            target if target is not None else np.mean(np.asarray(GREEN), axis=0), np.float64
+        )
         self.ws_lo = np.asarray(WORKSPACE[0], np.float64)
         self.ws_hi = np.asarray(WORKSPACE[1], np.float64)
         self.wall_lo = np.asarray(WALL[0], np.float64) - self.margin
@@ -141,19 +150,30 @@ class PandaWallEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self._client: int | None = pb.connect(pb.DIRECT)
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self._client)
-        self._robot = pb.loadURDF("franka_panda/panda.urdf", useFixedBase=True,
-                                  physicsClientId=self._client)
+        self._robot = pb.loadURDF(
+            "franka_panda/panda.urdf", useFixedBase=True, physicsClientId=self._client
+        )
         half = (np.asarray(WALL[1]) - np.asarray(WALL[0])) / 2
         centre = (np.asarray(WALL[1]) + np.asarray(WALL[0])) / 2
-        shape = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half.tolist(),
-                                     rgbaColor=[0.5, 0.5, 0.5, 0.6], physicsClientId=self._client)
-        pb.createMultiBody(baseMass=0, baseVisualShapeIndex=shape,
-                           basePosition=centre.tolist(), physicsClientId=self._client)
+        shape = pb.createVisualShape(
+            pb.GEOM_BOX,
+            halfExtents=half.tolist(),
+            rgbaColor=[0.5, 0.5, 0.5, 0.6],
+            physicsClientId=self._client,
+        )
+        pb.createMultiBody(
+            baseMass=0,
+            baseVisualShapeIndex=shape,
+            basePosition=centre.tolist(),
+            physicsClientId=self._client,
+        )
         self._orn = pb.getQuaternionFromEuler([np.pi, 0.0, 0.0])
-        self._lower = [pb.getJointInfo(self._robot, j, physicsClientId=self._client)[8]
-                       for j in ARM_JOINTS]
-        self._upper = [pb.getJointInfo(self._robot, j, physicsClientId=self._client)[9]
-                       for j in ARM_JOINTS]
+        self._lower = [
+            pb.getJointInfo(self._robot, j, physicsClientId=self._client)[8] for j in ARM_JOINTS
+        ]
+        self._upper = [
+            pb.getJointInfo(self._robot, j, physicsClientId=self._client)[9] for j in ARM_JOINTS
+        ]
         self.state = np.asarray(START_POINT, np.float64)
         self.target = self.default_target.copy()
         self.steps = 0
@@ -164,20 +184,29 @@ class PandaWallEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             pb.resetJointState(self._robot, j, float(v), physicsClientId=self._client)
 
     def _joints(self) -> list[float]:
-        return [pb.getJointState(self._robot, j, physicsClientId=self._client)[0]
-                for j in ARM_JOINTS]
+        return [
+            pb.getJointState(self._robot, j, physicsClientId=self._client)[0] for j in ARM_JOINTS
+        ]
 
     def _ee(self) -> FloatArray:
-        pos = pb.getLinkState(self._robot, EE_LINK, computeForwardKinematics=True,
-                              physicsClientId=self._client)[4]
+        pos = pb.getLinkState(
+            self._robot, EE_LINK, computeForwardKinematics=True, physicsClientId=self._client
+        )[4]
         return np.asarray(pos, dtype=np.float64)
 
     def _ik(self, point: FloatArray, iters: int = 1) -> FloatArray:
         for _ in range(iters):
             q = pb.calculateInverseKinematics(
-                self._robot, EE_LINK, point.tolist(), self._orn,
-                lowerLimits=self._lower, upperLimits=self._upper,
-                maxNumIterations=50, residualThreshold=1e-6, physicsClientId=self._client)
+                self._robot,
+                EE_LINK,
+                point.tolist(),
+                self._orn,
+                lowerLimits=self._lower,
+                upperLimits=self._upper,
+                maxNumIterations=50,
+                residualThreshold=1e-6,
+                physicsClientId=self._client,
+            )
             self._set_joints(np.clip(q[:7], self._lower, self._upper))
         return self._ee()
 
@@ -225,27 +254,32 @@ class PandaWallEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if "state" in options:
             start = self._point("options['state']", options["state"])
         elif callable(self.start_source):
-            start = self._point("sampled start", np.asarray(
-                self.start_source(self.np_random, 1), np.float64).reshape(-1))
+            start = self._point(
+                "sampled start",
+                np.asarray(self.start_source(self.np_random, 1), np.float64).reshape(-1),
+            )
         elif self.start_source is not None:
             start = self._point("start", self.start_source)
         else:
             start = np.asarray(START_POINT, np.float64)
         if self._in_wall(start):
             raise EnvError(f"start state {start.tolist()} is inside the wall")
-        target = (self._point("options['target']", options["target"]) if "target" in options
-                  else self.default_target.copy())
+        target = (
+            self._point("options['target']", options["target"])
+            if "target" in options
+            else self.default_target.copy()
+        )
         self._set_joints(HOME_JOINTS)
         ee = self._ik(start, iters=8)
         if np.linalg.norm(ee - start) > 5e-3:
-            raise EnvError(f"start state {start.tolist()} is not reachable by the arm "
-                           f"(IK reached {ee.round(4).tolist()})")
+            raise EnvError(
+                f"start state {start.tolist()} is not reachable by the arm "
+                f"(IK reached {ee.round(4).tolist()})"
+            )
         self.state, self.target, self.steps = ee, target, 0
         return self._obs(), {"state": ee.copy()}
 
-    def step(
-        self, action: object
-    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+    def step(self, action: object) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         act = np.asarray(action, dtype=np.float64).reshape(-1)
         if act.shape != (3,) or not np.all(np.isfinite(act)):
             raise EnvError(f"action must be 3 finite numbers, got {action!r}")
@@ -255,8 +289,11 @@ class PandaWallEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if not blocked:
             q_prev = self._joints()
             ee = self._ik(proposal)
-            if (np.any(ee < self.ws_lo - 1e-3) or np.any(ee > self.ws_hi + 1e-3)
-                    or segment_hits_box(prev, ee, self.wall_lo, self.wall_hi)):
+            if (
+                np.any(ee < self.ws_lo - 1e-3)
+                or np.any(ee > self.ws_hi + 1e-3)
+                or segment_hits_box(prev, ee, self.wall_lo, self.wall_hi)
+            ):
                 self._set_joints(q_prev)
                 blocked = True
             else:
@@ -267,17 +304,24 @@ class PandaWallEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             reward, terminated = float(rew[0]), bool(term[0])
         self.steps += 1
         truncated = self.steps >= self.max_episode_steps and not terminated
-        return self._obs(), reward, terminated, truncated, {"state": self.state.copy(),
-                                                            "blocked": blocked}
+        return (
+            self._obs(),
+            reward,
+            terminated,
+            truncated,
+            {"state": self.state.copy(), "blocked": blocked},
+        )
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array":
             return None
-        view = pb.computeViewMatrixFromYawPitchRoll([0.5, 0.0, 0.3], 1.4, 60, -25, 0, 2,
-                                                    physicsClientId=self._client)
+        view = pb.computeViewMatrixFromYawPitchRoll(
+            [0.5, 0.0, 0.3], 1.4, 60, -25, 0, 2, physicsClientId=self._client
+        )
         proj = pb.computeProjectionMatrixFOV(60, 1.0, 0.05, 5.0, physicsClientId=self._client)
-        img = pb.getCameraImage(160, 160, view, proj, renderer=pb.ER_TINY_RENDERER,
-                                physicsClientId=self._client)
+        img = pb.getCameraImage(
+            160, 160, view, proj, renderer=pb.ER_TINY_RENDERER, physicsClientId=self._client
+        )
         rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (160, 160, 4))
         out: NDArray[np.uint8] = np.ascontiguousarray(rgba[:, :, :3])
         return out

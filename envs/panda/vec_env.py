@@ -24,8 +24,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices
 
 from envs.errors import EnvError
 from envs.panda.env import PandaWallEnv
-from envs.types import BoolArray, FloatArray, Sampler, TaskFn
-from envs.vecenv import EdgeVecEnv, Moved, ObsArray
+from envs.types import BoolArray, FloatArray, ObsArray, Sampler, TaskFn
+from envs.vecenv import EdgeVecEnv, Moved
 
 #: tries per reset when a sampled start is not reachable by the arm (sampler starts only)
 RESAMPLE_TRIES = 10

@@ -14,9 +14,7 @@ from numpy.typing import NDArray
 
 from envs.errors import EnvError
 from envs.rooms.layout import RoomsLayout
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
+from envs.types import BoolArray, FloatArray
 
 HEADING_SCALE = np.pi / 2
 
@@ -98,8 +96,9 @@ def segment_allowed(layout: RoomsLayout, s1: FloatArray, s2: FloatArray) -> Bool
     mixed = ((k1 == ROOM) & (k2 >= XPASS)) | ((k1 >= XPASS) & (k2 == ROOM))
     if np.any(mixed):
         idx = np.nonzero(mixed)[0]
-        ok[idx] = _cross_ok(layout, s1[idx], s2[idx], k1[idx], k2[idx], i1[idx], j1[idx],
-                            i2[idx], j2[idx])
+        ok[idx] = _cross_ok(
+            layout, s1[idx], s2[idx], k1[idx], k2[idx], i1[idx], j1[idx], i2[idx], j2[idx]
+        )
     return ok
 
 

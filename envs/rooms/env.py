@@ -38,8 +38,9 @@ def check_point_source(name: str, src: PointSource, num_envs: int | None) -> Poi
             raise EnvError(f"{name} must be finite")
         return arr.copy()
     expected = "(2,)" if num_envs is None else f"(2,) or ({num_envs}, 2)"
-    raise EnvError(f"{name} must be None, a sampler or an array of shape {expected}; "
-                   f"got shape {arr.shape}")
+    raise EnvError(
+        f"{name} must be None, a sampler or an array of shape {expected}; got shape {arr.shape}"
+    )
 
 
 def draw_point(
@@ -65,8 +66,9 @@ def check_target(layout: RoomsLayout, target: FloatArray) -> None:
 
 def check_free(layout: RoomsLayout, state: FloatArray, what: str) -> None:
     if not bool(is_free(layout, state[None])[0]):
-        raise EnvError(f"{what} {state.tolist()} is not in the free space of layout "
-                       f"{layout.name!r}")
+        raise EnvError(
+            f"{what} {state.tolist()} is not in the free space of layout {layout.name!r}"
+        )
 
 
 def observation_space(layout: RoomsLayout) -> gym.spaces.Box:
@@ -110,8 +112,9 @@ class RoomsEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise EnvError(f"layout must be a RoomsLayout, got {type(layout).__name__}")
         self.layout = layout
         self.task = task
-        self.max_episode_steps = int(layout.horizon if max_episode_steps is None
-                                     else max_episode_steps)
+        self.max_episode_steps = int(
+            layout.horizon if max_episode_steps is None else max_episode_steps
+        )
         if self.max_episode_steps < 1:
             raise EnvError("max_episode_steps must be >= 1")
         self.start_source = check_point_source("start", start, None)
@@ -153,22 +156,22 @@ class RoomsEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if "state" in options:
             state = as_point("options['state']", options["state"])
         else:
-            state = draw_point("start", self.start_source, self.np_random, 0,
-                               self.layout.start_point)
+            state = draw_point(
+                "start", self.start_source, self.np_random, 0, self.layout.start_point
+            )
         check_free(self.layout, state, "start state")
         if "target" in options:
             target = as_point("options['target']", options["target"])
         else:
-            target = draw_point("target", self.target_source, self.np_random, 0,
-                                self.layout.target_point)
+            target = draw_point(
+                "target", self.target_source, self.np_random, 0, self.layout.target_point
+            )
         check_target(self.layout, target)
         self.state, self.target, self.steps = state, target, 0
         self._trajectory = [state.copy()]
         return self._obs(), {"state": state.copy()}
 
-    def step(
-        self, action: object
-    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+    def step(self, action: object) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         act = np.asarray(action, dtype=np.float64).reshape(1, -1)
         if act.shape != (1, 2):
             raise EnvError(f"action must have 2 components, got {act.size}")
@@ -190,5 +193,6 @@ class RoomsEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             return None
         from envs.rooms.render import render_rgb
 
-        return render_rgb(self.layout, trajectories=[np.asarray(self._trajectory)],
-                          targets=[self.target.tolist()])
+        return render_rgb(
+            self.layout, trajectories=[np.asarray(self._trajectory)], targets=[self.target.tolist()]
+        )

@@ -27,8 +27,8 @@ from envs.rooms.env import (
     observation_space,
 )
 from envs.rooms.layout import RoomsLayout
-from envs.types import BoolArray, FloatArray, TaskFn
-from envs.vecenv import EdgeVecEnv, Moved, ObsArray
+from envs.types import BoolArray, FloatArray, ObsArray, TaskFn
+from envs.vecenv import EdgeVecEnv, Moved
 
 
 class RoomsVecEnv(EdgeVecEnv):

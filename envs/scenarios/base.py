@@ -78,8 +78,9 @@ class Scenario:
     spec_files: Mapping[str, str] = field(default_factory=dict)
 
     @classmethod
-    def from_spec_files(cls, name: str, layout: RoomsLayout, files: Mapping[str, str],
-                        **meta: Any) -> Scenario:
+    def from_spec_files(
+        cls, name: str, layout: RoomsLayout, files: Mapping[str, str], **meta: Any
+    ) -> Scenario:
         """A scenario whose specs are files (``key -> file name`` under ``envs/specs/``);
         ``meta``: the other fields."""
         specs = {k: packaged_spec(f) for k, f in files.items()}
@@ -119,7 +120,8 @@ class Scenario:
         k = next(iter(self.specs)) if key is None else key
         if k not in self.specs:
             raise LayoutError(
-                f"scenario {self.name!r} has no spec {k!r}; known: {list(self.specs)}")
+                f"scenario {self.name!r} has no spec {k!r}; known: {list(self.specs)}"
+            )
         return k
 
     @property
@@ -152,13 +154,23 @@ class Scenario:
             return None
         return RegionSampler(self.layout, spec.regions[spec.initial])
 
-    def make_env(self, *, task: TaskFn | None = None, max_episode_steps: int | None = None,
-                 random_start: bool = True, render_mode: str | None = None) -> RoomsEnv:
+    def make_env(
+        self,
+        *,
+        task: TaskFn | None = None,
+        max_episode_steps: int | None = None,
+        random_start: bool = True,
+        render_mode: str | None = None,
+    ) -> RoomsEnv:
         """A single env on this layout; starts drawn from the start region if ``random_start``
         (else the layout's default start); target = the layout's default target."""
-        return RoomsEnv(self.layout, task=task, max_episode_steps=max_episode_steps,
-                        start=self.start_sampler() if random_start else None,
-                        render_mode=render_mode)
+        return RoomsEnv(
+            self.layout,
+            task=task,
+            max_episode_steps=max_episode_steps,
+            start=self.start_sampler() if random_start else None,
+            render_mode=render_mode,
+        )
 
     def render(self, path: str | Path | None = None, **kwargs: Any) -> Any:
         """PNG picture of the layout with this scenario's regions (see
@@ -191,6 +203,7 @@ def spec_regions(specs: Iterable[Spec], layout: RoomsLayout) -> Regions:
     (x0, y0), (x1, y1) = layout.extent
     for spec in specs:
         for rname in avoided(spec.formula):
-            regions.setdefault(f"NOT_{rname}",
-                               complement_union(((x0, y0), (x1, y1)), regions[rname]))
+            regions.setdefault(
+                f"NOT_{rname}", complement_union(((x0, y0), (x1, y1)), regions[rname])
+            )
     return regions

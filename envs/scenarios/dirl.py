@@ -16,12 +16,25 @@ from envs.rooms.layout import grid_layout
 from envs.scenarios.base import Scenario
 
 # DiRL rooms_envs.py, grid #3 (env_num 2): the 9-rooms environment of the paper
-EDGES_9 = [((0, 0), (0, 1)), ((0, 0), (1, 0)), ((0, 1), (0, 2)), ((1, 0), (1, 1)),
-           ((1, 0), (2, 0)), ((1, 1), (1, 2)), ((2, 0), (2, 1)), ((2, 1), (2, 2)),
-           ((2, 2), (1, 2))]
+EDGES_9 = [
+    ((0, 0), (0, 1)),
+    ((0, 0), (1, 0)),
+    ((0, 1), (0, 2)),
+    ((1, 0), (1, 1)),
+    ((1, 0), (2, 0)),
+    ((1, 1), (1, 2)),
+    ((2, 0), (2, 1)),
+    ((2, 1), (2, 2)),
+    ((2, 2), (1, 2)),
+]
 # DiRL grid #5 (env_num 4): 16 rooms with some doors blocked
-BLOCKED_16 = [((0, 1), (1, 1)), ((0, 2), (1, 2)), ((1, 3), (2, 3)), ((1, 1), (2, 1)),
-              ((2, 2), (3, 2))]
+BLOCKED_16 = [
+    ((0, 1), (1, 1)),
+    ((0, 2), (1, 2)),
+    ((1, 3), (2, 3)),
+    ((1, 1), (2, 1)),
+    ((2, 2), (3, 2)),
+]
 
 #: spec key -> file (DiRL 9rooms_dirl.py specs 3..7 = the paper's Specs 1..5)
 SPEC_FILES_9 = {f"spec{k}": f"dirl_9rooms_spec{k}.toml" for k in range(1, 6)}
@@ -33,7 +46,9 @@ def dirl9() -> Scenario:
     base = grid_layout(3, 3, edges=EDGES_9, horizon=150, name="dirl9")
     layout = base.with_doors(target=base.room_center((2, 2)))
     return Scenario.from_spec_files(
-        "dirl9", layout, SPEC_FILES_9,
+        "dirl9",
+        layout,
+        SPEC_FILES_9,
         description="DiRL's 9-rooms environment (grid 3 of rooms_envs.py), horizon 150.",
         failure_mode="none by design (DiRL benchmark)",
         refinement="",
@@ -45,9 +60,11 @@ def dirl16(blocked: bool = False) -> Scenario:
     base = grid_layout(4, 4, closed=BLOCKED_16 if blocked else (), horizon=180, name=name)
     layout = base.with_doors(target=base.room_center((3, 3)))
     return Scenario.from_spec_files(
-        name, layout, SPEC_FILES_16,
-        description="DiRL's 16-rooms environment, " + (
-            "with DiRL's blocked doors (grid 5)" if blocked else "all doors open (grid 4)")
+        name,
+        layout,
+        SPEC_FILES_16,
+        description="DiRL's 16-rooms environment, "
+        + ("with DiRL's blocked doors (grid 5)" if blocked else "all doors open (grid 4)")
         + ", horizon 180.",
         failure_mode="none by design (DiRL benchmark)",
         refinement="",

@@ -22,8 +22,10 @@ from envs.scenarios.specs import boxes_of, packaged_spec, spec_from_boxes, spec_
 from spectrl.specfile import Spec
 
 RANDOM_ID = next(i for i, n in ROOMS_IDS.items() if n == "random100")
-RANDOM_SPEC = ("achieve START; (achieve M1 or achieve M2); achieve MG; "
-               "(achieve MG1 or achieve MG2); achieve GOAL")
+RANDOM_SPEC = (
+    "achieve START; (achieve M1 or achieve M2); achieve MG; "
+    "(achieve MG1 or achieve MG2); achieve GOAL"
+)
 
 
 def _block_rooms(corner: Room) -> list[Room]:
@@ -68,14 +70,19 @@ def hundred() -> Scenario:
     layout = base.with_doors(target=base.room_center((9, 9)))
     spec = packaged_spec("hundred.toml")
     # the lower-left room of each 2x2 block region
-    corners = {k: layout.room_of((lo[0], lo[1])) for k in spec.regions
-               for (lo, _), in [boxes_of(spec, k)]}
+    corners = {
+        k: layout.room_of((lo[0], lo[1]))
+        for k in spec.regions
+        for ((lo, _),) in [boxes_of(spec, k)]
+    }
     return Scenario.from_spec_files(
-        "hundred", layout, {"main": "hundred.toml"},
+        "hundred",
+        layout,
+        {"main": "hundred.toml"},
         failure_mode="M1 contains a sealed room; M1 -> M3 must pass through M2; part of M3 "
-                     "(room (5,5)) cannot reach M4 or M5",
+        "(room (5,5)) cannot reach M4 or M5",
         refinement="ReachRefine on START -> M1, OrRefine on M1 -> M3 (via M2), PastRefine on "
-                   "M3 -> M4/M5",
+        "M3 -> M4/M5",
         facts={"sealed_room": (5, 2), "trap_room": (5, 5), "corners": corners},
     )
 
@@ -87,8 +94,47 @@ def _rooms_of(corners: Iterable[Room]) -> list[Room]:
     return out
 
 
-def random_hundred(seed: int, *, n: int = 10, p_door: float = 0.5,
-                   require_solvable: bool = True, max_tries: int = 10_000) -> Scenario:
+def _place_blocks(rng: np.random.Generator, n: int) -> dict[str, Room]:
+    """START and GOAL in opposite corners, then M1, M2, MG, MG1, MG2 without overlap."""
+    top, right = n - 2, n - 2
+    pairs = [((0, top), (right, 0)), ((right, top), (0, 0))]  # (TL, BR), (TR, BL)
+    start_c, goal_c = pairs[int(rng.integers(2))]
+    corners: dict[str, Room] = {"START": start_c, "GOAL": goal_c}
+    occupied = set(_rooms_of([start_c, goal_c]))
+    for name in ("M1", "M2", "MG", "MG1", "MG2"):
+        valid = [
+            (i, j)
+            for i in range(n - 1)
+            for j in range(n - 1)
+            if not occupied.intersection(_block_rooms((i, j)))
+        ]
+        if not valid:
+            raise LayoutError("no room left to place region " + name)
+        c = valid[int(rng.integers(len(valid)))]
+        corners[name] = c
+        occupied.update(_block_rooms(c))
+    return corners
+
+
+def _adjacent_pairs(n: int) -> list[tuple[Room, Room]]:
+    adj: list[tuple[Room, Room]] = []
+    for i in range(n):
+        for j in range(n):
+            if i + 1 < n:
+                adj.append(((i, j), (i + 1, j)))
+            if j + 1 < n:
+                adj.append(((i, j), (i, j + 1)))
+    return adj
+
+
+def random_hundred(
+    seed: int,
+    *,
+    n: int = 10,
+    p_door: float = 0.5,
+    require_solvable: bool = True,
+    max_tries: int = 10_000,
+) -> Scenario:
     """The paper's randomized 100-rooms layout for one seed (deterministic).
 
     Start and Goal are 2x2 blocks in opposite corners (the pair (TL, BR) or (TR, BL) drawn
@@ -103,26 +149,9 @@ def random_hundred(seed: int, *, n: int = 10, p_door: float = 0.5,
     if n < 4 or not 0.0 <= p_door <= 1.0:
         raise LayoutError("need n >= 4 and 0 <= p_door <= 1")
     rng = np.random.default_rng(int(seed))
-    top, right = n - 2, n - 2
-    pairs = [((0, top), (right, 0)), ((right, top), (0, 0))]  # (TL, BR), (TR, BL)
-    start_c, goal_c = pairs[int(rng.integers(2))]
-    corners: dict[str, Room] = {"START": start_c, "GOAL": goal_c}
-    occupied = set(_rooms_of([start_c, goal_c]))
-    for name in ("M1", "M2", "MG", "MG1", "MG2"):
-        valid = [(i, j) for i in range(n - 1) for j in range(n - 1)
-                 if not occupied.intersection(_block_rooms((i, j)))]
-        if not valid:
-            raise LayoutError("no room left to place region " + name)
-        c = valid[int(rng.integers(len(valid)))]
-        corners[name] = c
-        occupied.update(_block_rooms(c))
-    adj: list[tuple[Room, Room]] = []
-    for i in range(n):
-        for j in range(n):
-            if i + 1 < n:
-                adj.append(((i, j), (i + 1, j)))
-            if j + 1 < n:
-                adj.append(((i, j), (i, j + 1)))
+    corners = _place_blocks(rng, n)
+    start_c, goal_c = corners["START"], corners["GOAL"]
+    adj = _adjacent_pairs(n)
     start_room = start_c
     stages = [
         _rooms_of([corners["M1"], corners["M2"]]),
@@ -141,21 +170,36 @@ def random_hundred(seed: int, *, n: int = 10, p_door: float = 0.5,
             break
     if layout is None:
         raise LayoutError(f"no solvable door draw in {max_tries} tries (seed {seed})")
-    layout = layout.with_doors(start=layout.room_center(start_room),
-                               target=layout.room_center(goal_c))
+    layout = layout.with_doors(
+        start=layout.room_center(start_room), target=layout.room_center(goal_c)
+    )
     regions = {k: (_block(layout, c),) for k, c in corners.items()}
     name = f"random100_seed{seed}"
     description = f"randomized 100-rooms layout, seed {seed}"
-    spec = spec_from_boxes(name, regions, RANDOM_SPEC, env=RANDOM_ID, initial="START",
-                           description=description, coords=("x", "y"))
+    spec = spec_from_boxes(
+        name,
+        regions,
+        RANDOM_SPEC,
+        env=RANDOM_ID,
+        initial="START",
+        description=description,
+        coords=("x", "y"),
+    )
     return Scenario(
-        name, layout, {"main": spec},
+        name,
+        layout,
+        {"main": spec},
         description=description,
         failure_mode="random walls make some edges (typically MG -> MG1/MG2) long or blocked",
         refinement="AddRefine / ReachRefine on bottleneck edges, OrRefine / branch switching",
-        facts={"corners": corners, "door_draws": draws, "seed": int(seed),
-               "doors": sorted(door_key(a, b)[:2] for a, b in adj
-                               if layout.door(*door_key(a, b)[:2]) is not None)},
+        facts={
+            "corners": corners,
+            "door_draws": draws,
+            "seed": int(seed),
+            "doors": sorted(
+                door_key(a, b)[:2] for a, b in adj if layout.door(*door_key(a, b)[:2]) is not None
+            ),
+        },
     )
 
 
@@ -179,6 +223,13 @@ def random100_spec_text(seed: int) -> str:
         f"Expected refinement: {sc.refinement}.",
     ]
     used = {k: v for k, v in sc.regions.items() if not k.startswith("NOT_")}
-    return spec_toml(sc.name, used, RANDOM_SPEC, env=sc.env_id, initial=sc.start_region,
-                     description=sc.description, coords=("x", "y"), header=header)
-
+    return spec_toml(
+        sc.name,
+        used,
+        RANDOM_SPEC,
+        env=sc.env_id,
+        initial=sc.start_region,
+        description=sc.description,
+        coords=("x", "y"),
+        header=header,
+    )

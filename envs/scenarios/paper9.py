@@ -31,15 +31,19 @@ def _start_at(layout: RoomsLayout, start: Box) -> RoomsLayout:
 
 def reach9() -> Scenario:
     """ReachRefine: the goal region spans two rooms, one of which has no door at all."""
-    base = grid_layout(3, 3, closed=[((2, 1), (2, 2)), ((1, 2), (2, 2))], horizon=150,
-                       name="reach9")
+    base = grid_layout(
+        3, 3, closed=[((2, 1), (2, 2)), ((1, 2), (2, 2))], horizon=150, name="reach9"
+    )
     # GOAL = rooms (1,2) and (2,2), the wall between them included
-    layout = _start_at(_with_target(base, _box("reach9.toml", "GOAL")),
-                       _box("reach9.toml", "START"))
+    layout = _start_at(
+        _with_target(base, _box("reach9.toml", "GOAL")), _box("reach9.toml", "START")
+    )
     return Scenario.from_spec_files(
-        "reach9", layout, {"main": "reach9.toml"},
+        "reach9",
+        layout,
+        {"main": "reach9.toml"},
         failure_mode="half of GOAL (room (2,2)) is sealed and holds GOAL's centre: a policy drawn "
-                     "towards it is stuck in room (2,1) under the sealed room",
+        "towards it is stuck in room (2,1) under the sealed room",
         refinement="ReachRefine: GOAL <- GOAL ∩ hull(reached states) = the room (1,2) part",
         facts={"blocked_room": (2, 2), "reachable_goal_room": (1, 2)},
     )
@@ -54,21 +58,29 @@ def avoid9() -> Scenario:
     narrow = Door(3.75, 4.25)  # 0.5 wide
     wide = Door(2.5, 5.5)  # 3 wide
     base = grid_layout(
-        3, 3,
+        3,
+        3,
         closed=[((0, 0), (0, 1)), ((1, 0), (1, 1)), ((1, 1), (2, 1)), ((1, 2), (2, 2))],
         doors={((1, 1), (1, 2)): narrow, ((0, 2), (1, 2)): wide},
-        horizon=150, name="avoid9",
+        horizon=150,
+        name="avoid9",
     )
-    layout = _start_at(_with_target(base, _box("avoid9.toml", "GOAL")),
-                       _box("avoid9.toml", "START"))
+    layout = _start_at(
+        _with_target(base, _box("avoid9.toml", "GOAL")), _box("avoid9.toml", "START")
+    )
     return Scenario.from_spec_files(
-        "avoid9", layout, {"main": "avoid9.toml"},
+        "avoid9",
+        layout,
+        {"main": "avoid9.toml"},
         failure_mode="the route through room (1,1) squeezes through the narrow door; runs "
-                     "touch AVOID",
+        "touch AVOID",
         refinement="AvoidRefine: the safe set !AVOID <- !AVOID minus hull(last states of unsafe "
-                   "runs), closing room (1,1) so the policy takes the wide door via (0,2)",
-        facts={"narrow_door": ("y", (1, 1)), "wide_door": ("x", (0, 2)),
-               "safe_route": [(0, 1), (0, 2), (1, 2)]},
+        "runs), closing room (1,1) so the policy takes the wide door via (0,2)",
+        facts={
+            "narrow_door": ("y", (1, 1)),
+            "wide_door": ("x", (0, 2)),
+            "safe_route": [(0, 1), (0, 2), (1, 2)],
+        },
     )
 
 
@@ -78,9 +90,11 @@ def add9() -> Scenario:
     base = grid_layout(3, 3, edges=list(itertools.pairwise(stairs)), horizon=150, name="add9")
     layout = _with_target(base, _box("add9.toml", "GOAL"))
     return Scenario.from_spec_files(
-        "add9", layout, {"main": "add9.toml"},
+        "add9",
+        layout,
+        {"main": "add9.toml"},
         failure_mode="a single edge policy must pass 4 doors in a staircase (~45 steps), "
-                     "the straight line to GOAL running into walls: too long to learn reliably",
+        "the straight line to GOAL running into walls: too long to learn reliably",
         refinement="AddRefine: waypoint from the midpoints of the successful runs",
         facts={"route": stairs},
     )
@@ -90,14 +104,18 @@ def past9() -> Scenario:
     """PastRefine: MID spans rooms (0,1) and (1,1); (1,1) is a one-way trap with no way to
     GOAL, which sits right above the viable room (0,1)."""
     base = grid_layout(
-        3, 3,
+        3,
+        3,
         closed=[((0, 1), (1, 1)), ((1, 1), (2, 1)), ((1, 1), (1, 2))],
         doors={((1, 0), (1, 1)): Door(direction=+1)},  # one-way into (1,1)
-        horizon=150, name="past9",
+        horizon=150,
+        name="past9",
     )
     layout = _with_target(base, _box("past9.toml", "GOAL"))
     return Scenario.from_spec_files(
-        "past9", layout, {"main": "past9.toml"},
+        "past9",
+        layout,
+        {"main": "past9.toml"},
         failure_mode="runs that reach MID in room (1,1) can never reach GOAL",
         refinement="PastRefine: split MID by a hyperplane (x <= 9) into its viable part",
         facts={"trap_room": (1, 1), "viable_room": (0, 1)},
@@ -108,17 +126,26 @@ def or9() -> Scenario:
     """OrRefine: (MID1; GOAL) or (MID2; GOAL) where MID1 -> GOAL has no direct route and START
     -> MID2 has no direct route either: both walls are solid and every way round is a U-turn
     that passes through the other MID room."""
-    edges = [((2, 0), (1, 0)), ((1, 0), (1, 1)), ((1, 1), (2, 1)), ((2, 1), (2, 2)),
-             ((2, 2), (1, 2)), ((0, 0), (1, 0)), ((0, 0), (0, 1)), ((0, 1), (0, 2))]
+    edges = [
+        ((2, 0), (1, 0)),
+        ((1, 0), (1, 1)),
+        ((1, 1), (2, 1)),
+        ((2, 1), (2, 2)),
+        ((2, 2), (1, 2)),
+        ((0, 0), (1, 0)),
+        ((0, 0), (0, 1)),
+        ((0, 1), (0, 2)),
+    ]
     base = grid_layout(3, 3, edges=edges, horizon=150, name="or9")
     layout = _start_at(_with_target(base, _box("or9.toml", "GOAL")), _box("or9.toml", "START"))
     return Scenario.from_spec_files(
-        "or9", layout, {"main": "or9.toml"},
+        "or9",
+        layout,
+        {"main": "or9.toml"},
         failure_mode="edge MID1 -> GOAL: GOAL is right above MID1 but the wall is solid, and "
-                     "distance shaping pulls the agent into it (~0% success); START -> MID2 is "
-                     "the same kind of U-turn (MID2 right above START, reached only through "
-                     "MID1), so the coarse spec has no working path at all",
+        "distance shaping pulls the agent into it (~0% success); START -> MID2 is "
+        "the same kind of U-turn (MID2 right above START, reached only through "
+        "MID1), so the coarse spec has no working path at all",
         refinement="OrRefine: add MID1 -> copy(MID2) -> GOAL",
-        facts={"mid1_room": (1, 1), "mid2_room": (2, 1), "goal_room": (1, 2),
-               "start_room": (2, 0)},
+        facts={"mid1_room": (1, 1), "mid2_room": (2, 1), "goal_room": (1, 2), "start_room": (2, 0)},
     )

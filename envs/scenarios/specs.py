@@ -17,11 +17,10 @@ from __future__ import annotations
 import functools
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
 
 from envs.errors import LayoutError
 from envs.types import Box
-from spectrl.formula import Achieve, Ensuring, Formula, Not, Seq, formula_atoms
+from spectrl.formula import Achieve, Ensuring, Formula, FormulaWalker, Not, Or, Seq, literals
 from spectrl.regions.rational import exact
 from spectrl.specfile import Spec, load_spec, loads_spec
 from spectrl.tomltext import key_text, value_text
@@ -63,33 +62,25 @@ def boxes_of(spec: Spec, name: str) -> tuple[Box, ...]:
     return tuple(out)
 
 
-def all_boxes(spec: Spec) -> Regions:
-    return {name: boxes_of(spec, name) for name in spec.regions}
+class _Avoided(FormulaWalker[list[str]]):
+    def walk_achieve(self, f: Achieve) -> list[str]:
+        return []
+
+    def walk_ensuring(self, f: Ensuring, body: list[str]) -> list[str]:
+        own = [a.atom.name for a in literals(f.pred) if isinstance(a, Not)]
+        return [*own, *body]
+
+    def walk_seq(self, f: Seq, first: list[str], second: list[str]) -> list[str]:
+        return [*first, *second]
+
+    def walk_or(self, f: Or, left: list[str], right: list[str]) -> list[str]:
+        return [*left, *right]
 
 
 def avoided(formula: Formula) -> list[str]:
     """Names of the regions negated in an ``ensuring`` / ``avoid`` predicate, in formula
-    order."""
-    out: list[str] = []
-    stack = [formula]
-    while stack:
-        f = stack.pop()
-        if isinstance(f, Ensuring):
-            out.extend(a.name for a in _negated(f.pred) if a.name not in out)
-            stack.append(f.body)
-        elif isinstance(f, Seq):
-            stack.extend((f.second, f.first))
-        elif not isinstance(f, Achieve):
-            stack.extend((f.right, f.left))
-    return out
-
-
-def _negated(pred: Any) -> list[Any]:
-    if isinstance(pred, Not):
-        return [pred.atom]
-    if hasattr(pred, "left"):
-        return _negated(pred.left) + _negated(pred.right)
-    return []
+    order, each once."""
+    return list(dict.fromkeys(_Avoided().walk(formula)))
 
 
 def complement_union(outer: Box, inners: Sequence[Box]) -> tuple[Box, ...]:
@@ -183,12 +174,7 @@ def spec_from_boxes(
     """A :class:`~spectrl.specfile.Spec` over named unions of boxes, read through the spec-file
     loader from :func:`spec_toml` text (so it is checked exactly as a file would be; numbers
     are read exactly: ``0.42`` is ``21/50``)."""
-    text = spec_toml(name, regions, formula, env=env, initial=initial,
-                     description=description, coords=coords)
+    text = spec_toml(
+        name, regions, formula, env=env, initial=initial, description=description, coords=coords
+    )
     return loads_spec(text, f"<{name}>")
-
-
-def formula_regions(spec: Spec) -> list[str]:
-    """Regions the formula or the initial region uses, in definition order."""
-    used = {a.name for a in formula_atoms(spec.formula)}
-    return [k for k in spec.regions if k in used or k == spec.initial]

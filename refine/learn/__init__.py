@@ -30,7 +30,7 @@ from refine.learn.result import LearnResult, best_path, edge_seed
 from refine.learn.rollouts import EdgeRollouts, edge_outcome, make_rollouts, outcomes, run_edge
 from refine.learn.session import Session
 from refine.learn.stats import wilson_interval
-from refine.learn.task import EdgeTask, signed_distance, target_point
+from refine.learn.task import EdgeTask, target_point
 from refine.learn.trainer import EdgeTrainer, TrainedEdge, train_edge
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey
@@ -99,7 +99,6 @@ __all__ = [
     "run_path",
     "save_policies",
     "set_threads",
-    "signed_distance",
     "target_point",
     "train_edge",
     "wilson_interval",

@@ -54,10 +54,6 @@ class PPOConfig:
             raise LearnError(f"PPOConfig.gamma must be in (0, 1], got {self.gamma}")
         object.__setattr__(self, "net_arch", tuple(int(h) for h in self.net_arch))
 
-    @property
-    def rollout_size(self) -> int:
-        return self.n_steps * self.num_envs
-
     def to_json(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["net_arch"] = list(self.net_arch)

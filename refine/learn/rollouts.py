@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
-from numpy.typing import NDArray
 
 from envs.edge import BatchPolicy, EdgeEnvFactory, Prefix, ReplayEdgeEnvFactory
 from envs.types import BoolArray, FloatArray
@@ -21,9 +20,7 @@ from refine.learn.stats import wilson_interval
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
 from spectrl.regions import Region
-
-IntArray = NDArray[np.int64]
-
+from spectrl.types import IntArray
 
 __all__ = [
     "BatchPolicy",

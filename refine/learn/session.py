@@ -63,7 +63,7 @@ class Session:
         #: called with every newly trained edge policy once it is evaluated (checkpointing)
         self.on_edge: Callable[[EdgeKey, EdgePolicy], None] | None = None
         self.horizon = int(config.edge_horizon or factory.horizon)
-        #: the factory starts non-source edges by replaying the path policy (DESIGN.md §7)
+        #: the factory starts non-source edges by replaying the path policy (docs/DESIGN.md §7)
         self.replays = replays(factory)
         #: per vertex, the edge whose reach states are its start pool (its best incoming edge)
         self.via: dict[str, EdgeKey] = {}

@@ -34,9 +34,10 @@ def _pieces_rows(region: Region) -> list[tuple[FloatArray, FloatArray]]:
     return out
 
 
-def signed_distance(rows: list[tuple[FloatArray, FloatArray]], points: FloatArray) -> FloatArray:
-    """Signed distance (lower bound outside, exact on a face's normal cone) of each point to the
-    union of polytopes given by normalised rows; ``+inf`` for the empty union."""
+def _outside_distance(rows: list[tuple[FloatArray, FloatArray]], points: FloatArray) -> FloatArray:
+    """Distance outside the union of polytopes given by normalised rows (a lower bound, exact on a
+    face's normal cone; negative inside): ``-spectrl.semantics.signed_distance`` with the rows
+    normalised once, since it runs on every environment step; ``+inf`` for the empty union."""
     X = np.asarray(points, dtype=np.float64)
     best = np.full(len(X), np.inf)
     for A, b in rows:
@@ -114,7 +115,7 @@ class EdgeTask:
         if self.shaping == "center":
             out: FloatArray = np.linalg.norm(np.asarray(points) - self.target_point, axis=1)
             return out
-        return signed_distance(self._rows, points)
+        return _outside_distance(self._rows, points)
 
     def params(self) -> dict[str, Any]:
         return {

@@ -20,7 +20,7 @@ from spectrl.regions.rational import NORMAL_GRID, ceil_grid, on_grid
 
 Method = Literal["auto", "qhull", "template"]
 
-#: above this dimension qhull's facet count explodes (DESIGN.md §3); use a template instead
+#: above this dimension qhull's facet count explodes (docs/DESIGN.md §3); use a template instead
 QHULL_MAX_DIM = 6
 
 

@@ -3,7 +3,7 @@
 A :class:`Polytope` is ``{x in R^n : a_i·x <= b_i (or < b_i if row i is strict)}``. The exact
 rows are the truth; numpy arrays are a derived view for fast vectorised membership and LPs.
 Refinements build new polytopes by *stacking rows* onto existing ones, which keeps every subset
-obligation trivially certifiable (DESIGN.md §3).
+obligation trivially certifiable (docs/DESIGN.md §3).
 """
 
 from __future__ import annotations
