@@ -48,7 +48,7 @@ def case(name: str, P: Region | Polytope, Q: Region | Polytope, note: str) -> di
     }
     if doc is not None:
         text = json.dumps(doc)
-        t_chk, _ = timed(lambda: checker.check_certificate(json.loads(text)))
+        t_chk, _ = timed(lambda: checker.check_export(json.loads(text)))
         row["checker_ms"] = round(1000 * t_chk, 2)
         row["certificate_kind"] = (
             "row-map"

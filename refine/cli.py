@@ -13,8 +13,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from spectrl.errors import AutoSpecError
-
 DEFAULT_SCENARIO = "reach9"
 
 
@@ -29,8 +27,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--verify",
         metavar="FILE",
-        help="re-check a certified export with the exact checker and exit "
-        "(0 certified, 1 refuted, 2 unreadable or malformed)",
+        help="re-check a certified export exactly, and that it starts from its specification; "
+        "exit 0 certified, 1 refuted, 2 unreadable",
     )
     p.add_argument(
         "--spec",
@@ -138,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         return _scenarios()
     if args.command is None:
         args = _parser().parse_args(["run"])
+    from spectrl.errors import AutoSpecError  # here: --verify must run without numpy
+
     try:
         from refine.app import run_target
 
@@ -151,30 +151,40 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _verify(path: str, spec: str | None = None) -> int:
-    """The exact checker first (standard library only), then, when the export records its
-    specification (or ``--spec`` names one), that the chain really starts from it: otherwise a
-    consistent edit of the coarse graph and its refinement would go unnoticed."""
+    """The exact checker (standard library only), then the tie to the specification: the chain must
+    start from the recorded spec (or ``--spec``), compiled and compared exactly. The verdict is
+    decided whole, then printed once: a consistent edit of the coarse graph and its refinements
+    is caught here, not by the checker."""
     from verify import checker
 
-    rc = checker.main([path])
-    if rc != 0:
-        return rc
-    import json
+    code, what, chain = checker.verify_file(path)
+    if chain is not None:
+        code, what = _anchor(chain, what, spec)
+    print(f"{path}: {what}", file=sys.stderr if code == 2 else sys.stdout)
+    return code
 
-    from refine.anchor import AnchorError, check_anchor
 
+def _anchor(chain: Any, what: str, spec: str | None) -> tuple[int, str]:
+    from verify import checker
+
+    if spec is None and chain.spec is None:
+        return 0, f"chain {what}; {checker.NO_SPEC}"
     try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-        what = check_anchor(doc, spec)
+        from refine.anchor import AnchorError, check_anchor
+        from spectrl.errors import AutoSpecError
+    except ImportError as exc:  # compiling a spec needs numpy and scipy; the chain did not
+        need = f"compiling the specification needs {exc.name}, which is not installed"
+        if spec is not None:
+            return 2, f"unreadable: --spec {spec}: {need}"
+        return 0, f"chain {what}; spec anchor NOT checked ({need})"
+    try:
+        return 0, f"{what}; {check_anchor(chain, spec)}"
     except AnchorError as exc:
-        print(f"{path}: REFUTED: {exc}")
-        return 1
+        return 1, f"REFUTED: {exc}"
     except AutoSpecError as exc:
-        print(f"{path}: unreadable: {exc}", file=sys.stderr)
-        return 2
-    if what:
-        print(f"{path}: {what}")
-    return 0
+        return 2, f"unreadable: {exc}"
+    except Exception as exc:  # never a traceback, never a pass
+        return 2, f"unreadable: {type(exc).__name__}: {checker.show(str(exc))}"
 
 
 def _scenarios() -> int:

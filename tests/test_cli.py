@@ -47,8 +47,13 @@ def _changes(doc: dict[str, Any]) -> list[tuple[str, Any]]:
 
 
 def _leaves(x: Any, path: tuple[Any, ...]) -> list[tuple[tuple[Any, ...], Any]]:
-    if isinstance(x, dict):
-        return [leaf for k, y in x.items() for leaf in _leaves(y, (*path, k))]
+    if isinstance(x, dict):  # the numbers of a certificate, not the names of its obligation
+        return [
+            leaf
+            for k, y in x.items()
+            if k not in ("vertex", "edge", "onto")
+            for leaf in _leaves(y, (*path, k))
+        ]
     if isinstance(x, list):
         return [leaf for k, y in enumerate(x) for leaf in _leaves(y, (*path, k))]
     if isinstance(x, (int, str)) and not isinstance(x, bool):

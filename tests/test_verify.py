@@ -56,23 +56,33 @@ def test_certificates_pass_the_checker(case: tuple[Region, Region, bool]) -> Non
         return
     doc = json.loads(json.dumps(doc))
     if oracle.is_subset(P, Q):
-        checker.check_certificate(doc)
+        checker.check_export(doc)
     else:
         with pytest.raises(checker.Refuted):
-            checker.check_certificate(doc)
+            checker.check_export(doc)
 
 
 def _numbers(doc: Any, path: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
-    """Paths to every number in a certificate: rational strings and integer indices."""
+    """Paths to every number in a certificate: rational strings and integer indices (not the
+    format fields, not vertex names)."""
     out: list[tuple[Any, ...]] = []
     if isinstance(doc, dict):
         for k, v in doc.items():
-            if k not in ("format", "version"):
+            if k not in (
+                "format",
+                "version",
+                "dim",
+                "source",
+                "finals",
+                "witness",
+                "vertex",
+                "onto",
+            ):
                 out += _numbers(v, (*path, k))
     elif isinstance(doc, list):
         for i, v in enumerate(doc):
             out += _numbers(v, (*path, i))
-    elif (isinstance(doc, int) and not isinstance(doc, bool) and path[0] != "dim") or (
+    elif (isinstance(doc, int) and not isinstance(doc, bool)) or (
         isinstance(doc, str) and doc not in ("<=", "<")
     ):
         out.append(path)
@@ -97,13 +107,16 @@ def _independently_valid(doc: dict[str, Any]) -> bool:
     try:
         dim = doc["dim"]
         rows = RowTable.parse(doc["rows"], dim, "rows")
-        P = decode_pieces(doc["P"], rows, dim, "P")
-        Q = decode_pieces(doc["Q"], rows, dim, "Q")
+        Q = decode_pieces(doc["graphs"][0]["vertices"]["v"], rows, dim, "Q")
+        P = decode_pieces(doc["graphs"][1]["vertices"]["v"], rows, dim, "P")
     except AutoSpecError:
         return False
     if not oracle.is_subset(P, Q):
         return False
-    for piece, entry in zip(P.pieces, doc["proof"], strict=True):
+    proof = doc["steps"][0]["certificates"][0]["proof"]
+    if len(proof) != len(P.pieces):
+        return False
+    for piece, entry in zip(P.pieces, proof, strict=True):
         prow = piece.rows()
         if "empty" in entry:
             claims = [(entry["empty"], (tuple([Fraction(0)] * dim), Fraction(0), True))]
@@ -146,7 +159,7 @@ def test_tampered_certificates_are_rejected(case: tuple[Region, Region, bool], d
         q = Fraction(old)
         _set(bad, path, str(data.draw(st.sampled_from([q + 1, q - 1, -q - 1, q / 2 + 1]))))
     try:
-        checker.check_certificate(bad)
+        checker.check_export(bad)
         accepted = True
     except (checker.Refuted, checker.Malformed):
         accepted = False
@@ -178,8 +191,8 @@ def test_emptiness_and_strict_rows() -> None:
     r = decide_empty(touching)
     assert r.verdict == "not_subset" and r.witness is not None and r.witness[0] == 1
     doc = subset_certificate(open_left.intersect(closed_right), Region.empty(2))
-    assert doc is not None and "empty" in doc["proof"][0]
-    checker.check_certificate(doc)
+    assert doc is not None and "empty" in doc["steps"][0]["certificates"][0]["proof"][0]
+    checker.check_export(doc)
 
 
 def test_dimension_mismatch_is_an_autospec_error() -> None:
@@ -202,7 +215,7 @@ def test_checker_exit_codes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert checker.main([_write(tmp_path, doc)]) == 0
     assert subset_certificate(Q, P) is None  # Q ⊄ P: no certificate is made up
     doc2 = copy.deepcopy(doc)
-    doc2["proof"][0]["rows"][0] = {"lambda": [[0, "2"]]}
+    doc2["steps"][0]["certificates"][0]["proof"][0]["rows"][0] = {"lambda": [[0, "2"]]}
     assert checker.main([_write(tmp_path, doc2)]) == 1
     assert checker.main([_write(tmp_path, {"format": "nope"})]) == 2
     (tmp_path / "cert.json").write_text("{not json")

@@ -231,7 +231,8 @@ def test_export_rejects_any_tampering(tmp_path: Path) -> None:
     bad["steps"][0]["witness"]["g"] = "m"
     assert _verdict(bad) == "refuted"
     bad = copy.deepcopy(doc)
-    del bad["steps"][0]["certificates"]["vertex g"]
+    certs = bad["steps"][0]["certificates"]
+    certs.remove(next(c for c in certs if c.get("vertex") == "g"))
     assert _verdict(bad) == "refuted"
     bad = copy.deepcopy(doc)
     bad["graphs"][1]["vertices"]["g"] = bad["graphs"][0]["vertices"]["m"]

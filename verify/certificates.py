@@ -6,6 +6,9 @@ and proves every row ``q·x <= d`` of ``Q_k`` from the rows of the piece with Fa
 (regions built by stacking rows) the multipliers are a unit vector, written as a row map. Other
 multipliers come from the LP dual and are made exact by solving ``A_Sᵀ y = q`` in ``Fraction`` on
 the LP's support rows (DESIGN.md §6: rounding the float duals fails almost always).
+
+There is one file format for the checker: a stand-alone certificate for ``P ⊆ Q``
+(:func:`subset_certificate`) is a one-step chain from a vertex labelled ``Q`` to one labelled ``P``.
 """
 
 from __future__ import annotations
@@ -19,11 +22,10 @@ import numpy as np
 from scipy.optimize import linprog
 
 from spectrl.errors import DimensionMismatchError
+from spectrl.graph import AbstractGraph
 from spectrl.regions import Polytope, Region, Row, RowTable
 from spectrl.regions.rational import to_str
-
-FORMAT = "autospec.subset-certificate"
-VERSION = 1
+from verify import checker
 
 Multipliers = dict[int, Fraction]
 
@@ -53,21 +55,24 @@ def certify_subset(P: Polytope | Region, Q: Polytope | Region) -> CertifyResult:
 
 
 def subset_certificate(P: Polytope | Region, Q: Polytope | Region) -> dict[str, Any] | None:
-    """A self-contained certificate document for ``P ⊆ Q`` (both regions included)."""
+    """A self-contained certificate for ``P ⊆ Q`` that :func:`verify.checker.check_export` reads:
+    the one-step chain ``{v: Q} ⇝ {v: P}`` whose only obligation is ``P ⊆ Q``."""
     res = certify_subset(P, Q)
     if res.proof is None:
         return None
     p, q = Region.lift(P), Region.lift(Q)
     table = RowTable(p.dim)
-    doc_p, doc_q = table.encode(p), table.encode(q)
+    graphs = [
+        AbstractGraph(p.dim, {"v": r}, {}, "v", frozenset({"v"})).to_json(table) for r in (q, p)
+    ]
+    cert = {"vertex": "v", "onto": "v", "proof": res.proof}
     return {
-        "format": FORMAT,
-        "version": VERSION,
+        "format": checker.FORMAT,
+        "version": checker.VERSION,
         "dim": p.dim,
         "rows": table.to_json(),
-        "P": doc_p,
-        "Q": doc_q,
-        "proof": res.proof,
+        "graphs": graphs,
+        "steps": [{"witness": {"v": "v"}, "certificates": [cert]}],
     }
 
 

@@ -1,360 +1,352 @@
-"""The exact certificate checker. Standard library only, by design: it is the part to trust.
+"""The exact checker of certified refinement chains. Standard library only: it is the part to trust.
 
-It re-checks every Farkas certificate with ``fractions.Fraction`` arithmetic. A row-map entry whose
-two rows are the same entry of the shared row table needs no arithmetic at all, which is why
-regions built by stacking rows are cheap to check.
+A chain ``G_0 ⇝ G_1 ⇝ … ⇝ G_k`` is certified when, in every step, each obligation derived *here*
+from the two graphs and the witness (DESIGN.md §5) has a certificate that checks in ``Fraction``
+arithmetic (§6). Whether ``G_0`` is the compiled specification needs the spec compiler: this file
+does not check it and says so (``python -m refine --verify`` checks it).
 
-Exit codes of ``python -m verify.checker FILE``: 0 certified, 1 refuted, 2 unreadable input.
+The whole file is validated before any step is checked, used or not, against one grammar (numbers
+are ``"n"`` or ``"n/d"`` strings, as the exporter writes them) and under caps that bound the work a
+hostile file can cause. ``python -m verify.checker FILE`` prints one line and exits 0 certified,
+1 refuted (naming the step and the obligation) or 2 unreadable (naming the field).
 """
 
 from __future__ import annotations
 
 import json
+import re
 import sys
+from collections import Counter
 from fractions import Fraction
 from typing import Any
 
-SUBSET_FORMAT = "autospec.subset-certificate"
+FORMAT, VERSION, GRAPH_FORMAT = "autospec.certified-refinement", 2, "autospec.graph"
+MAX_BYTES, MAX_DIM, MAX_ROWS, MAX_REFS = 16 << 20, 64, 200_000, 2_000_000
+MAX_VERTICES, MAX_EDGES, MAX_OBLIGATIONS, MAX_NAME, MAX_SPEC = 2000, 20_000, 100_000, 200, 1 << 20
+SHORT = 2**31  # region rows are short rationals (spectrl.regions.rational); multipliers may be long
+NUMBER = re.compile(r"-?(?:0|[1-9][0-9]{0,199})(?:/[1-9][0-9]{0,199})?")  # at most 200 digits
+NO_SPEC = "NOT tied to a specification (no spec recorded; pass --spec FILE to refine --verify)"
+NOT_COMPILED = "spec anchor NOT checked (only python -m refine --verify compiles meta.spec_toml)"
+
+Row = tuple[tuple[Fraction, ...], Fraction, bool]
+Pieces = list[list[int]]  # a region: for each piece, the indices of its rows in the table
+Key = tuple[str, Any, Any]  # ("vertex", v, h v) or ("edge", (x, y), (a, b)): β_r(…) ⊆ β(…)
 
 
 class Malformed(Exception):
-    """The document is not a well-formed certificate (exit code 2)."""
+    """The file does not follow the format (exit code 2)."""
 
 
 class Refuted(Exception):
-    """The document is well formed but does not prove what it claims (exit code 1)."""
+    """The file is well formed but does not prove what it claims (exit code 1)."""
 
 
-Row = tuple[tuple[Fraction, ...], Fraction, bool]
+def show(x: Any) -> str:
+    s = str(x) if isinstance(x, Fraction) else repr(x)
+    return s if len(s) <= 60 else f"{s[:40]}… ({len(s)} characters)"
 
 
-class Table:
-    """The shared row table, parsed lazily: row-map checks between equal indices parse nothing."""
-
-    def __init__(self, doc: Any, dim: Any) -> None:
-        if not isinstance(dim, int) or isinstance(dim, bool) or dim < 1:
-            raise Malformed(f"dim must be a positive integer, got {dim!r}")
-        if not isinstance(doc, list):
-            raise Malformed("rows must be a list")
-        self.doc, self.dim = doc, dim
-        self._rows: dict[int, Row] = {}
-
-    def __len__(self) -> int:
-        return len(self.doc)
-
-    def row(self, i: int) -> Row:
-        if i not in self._rows:
-            r = self.doc[i]
-            if not isinstance(r, list) or len(r) != self.dim + 2 or r[self.dim] not in ("<=", "<"):
-                raise Malformed(f"rows[{i}] is not [a_1..a_{self.dim}, '<=' or '<', b]")
-            nums = [number(v, f"rows[{i}]") for k, v in enumerate(r) if k != self.dim]
-            self._rows[i] = (tuple(nums[: self.dim]), nums[self.dim], r[self.dim] == "<")
-        return self._rows[i]
-
-    def pieces(self, doc: Any, where: str) -> list[list[int]]:
-        if not isinstance(doc, list):
-            raise Malformed(f"{where} must be a list of pieces")
-        out = []
-        for i, runs in enumerate(doc):
-            if not isinstance(runs, list):
-                raise Malformed(f"{where}[{i}] must be a list of [start, end) runs")
-            idx: list[int] = []
-            for run in runs:
-                if not (
-                    isinstance(run, list)
-                    and len(run) == 2
-                    and all(_is_int(v) for v in run)
-                    and 0 <= run[0] < run[1] <= len(self)
-                ):
-                    raise Malformed(f"{where}[{i}]: bad run {run!r}")
-                idx.extend(range(run[0], run[1]))
-            out.append(idx)
-        return out
+def describe(key: Key) -> str:
+    kind, r, t = key
+    if kind == "vertex":
+        return f"β_r({r}) ⊆ β({t})"
+    return f"safe_r({r[0]} -> {r[1]}) ⊆ β({t[0]} -> {t[1]})"
 
 
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
+def _need(ok: bool, where: str, what: str, got: Any) -> None:
+    if not ok:
+        raise Malformed(f"{where}: expected {what}, got {show(got)}")
 
 
 def number(v: Any, where: str) -> Fraction:
-    if not isinstance(v, str):
-        raise Malformed(f"{where}: numbers must be rational strings, got {v!r}")
-    try:
-        return Fraction(v)
-    except (ValueError, ZeroDivisionError) as exc:
-        raise Malformed(f"{where}: {v!r} is not a rational number") from exc
+    _need(isinstance(v, str) and NUMBER.fullmatch(v) is not None, where, 'a "n/d" string', v)
+    n, _, d = v.partition("/")
+    return Fraction(int(n), int(d or "1"))
 
 
-def _multipliers(doc: Any, n_rows: int, where: str) -> dict[int, Fraction]:
-    if not isinstance(doc, list) or not doc:
-        raise Malformed(f"{where}: multipliers are a non-empty list of [row, value]")
-    lam: dict[int, Fraction] = {}
-    for e in doc:
-        if not (isinstance(e, list) and len(e) == 2 and _is_int(e[0]) and 0 <= e[0] < n_rows):
-            raise Malformed(f"{where}: bad multiplier {e!r}")
-        if e[0] in lam:
-            raise Malformed(f"{where}: row {e[0]} has two multipliers")
-        lam[e[0]] = number(e[1], where)
-        if lam[e[0]] < 0:
-            raise Refuted(f"{where}: multiplier of row {e[0]} is negative")
-    return lam
+def _int(v: Any, where: str, hi: int, lo: int = 0) -> int:
+    ok = isinstance(v, int) and not isinstance(v, bool) and lo <= v < hi
+    _need(ok, where, f"an integer in [{lo}, {hi})", v)
+    return int(v)
 
 
-def _farkas(
-    table: Table, piece: list[int], lam: dict[int, Fraction], target: Row, where: str
-) -> None:
-    """``λ >= 0, Σ λ_i a_i = q`` and ``Σ λ_i b_i <= d`` (``<`` needs a strict row or slack)."""
-    q, d, strict = target
-    comb = [Fraction(0)] * table.dim
-    s = Fraction(0)
-    strict_used = False
+def _list(v: Any, where: str, most: int, least: int = 0) -> list[Any]:
+    ok = isinstance(v, list) and least <= len(v) <= most
+    _need(ok, where, f"a list of {least} to {most} entries", v)
+    return list(v)
+
+
+def _obj(v: Any, where: str, keys: set[str], optional: frozenset[str] = frozenset()) -> dict:
+    ok = isinstance(v, dict) and keys <= set(v) <= keys | optional
+    _need(
+        ok,
+        where,
+        f"an object with the keys {sorted(keys)}",
+        sorted(v) if isinstance(v, dict) else v,
+    )
+    return dict(v)
+
+
+def _names(v: Any, where: str, kind: str = "vertex") -> Any:
+    """A vertex name, or for an edge a ``[from, to]`` pair of them."""
+    if kind == "edge":
+        return tuple(_names(n, where) for n in _list(v, where, 2, 2))
+    _need(isinstance(v, str) and 0 < len(v) <= MAX_NAME, where, "a vertex name", v)
+    return v
+
+
+class Chain:
+    """A validated export: the row table, the graphs and, per step, the witness and the proofs."""
+
+    def __init__(self, doc: Any) -> None:
+        keys = {"format", "version", "dim", "rows", "graphs", "steps"}
+        top = _obj(doc, "the file", keys, frozenset({"meta"}))
+        _need(top["format"] == FORMAT, "format", repr(FORMAT), top["format"])
+        old = "(python -m verify.upgrade converts version 1)"
+        _need(top["version"] == VERSION, "version", f"{VERSION} {old}", top["version"])
+        self.dim = _int(top["dim"], "dim", MAX_DIM + 1, 1)
+        rows = _list(top["rows"], "rows", MAX_ROWS)
+        self.rows = [self._row(r, f"rows[{i}]") for i, r in enumerate(rows)]
+        self.refs = 0
+        graphs = _list(top["graphs"], "graphs", MAX_ROWS, 1)
+        self.graphs = [self._graph(g, f"graphs[{i}]") for i, g in enumerate(graphs)]
+        steps = _list(top["steps"], "steps", len(graphs) - 1, len(graphs) - 1)
+        self.steps = [self._step(s, f"steps[{i}]") for i, s in enumerate(steps)]
+        meta = top.get("meta", {})
+        _need(isinstance(meta, dict), "meta", "an object", meta)
+        self.spec = meta.get("spec_toml")
+        ok = self.spec is None or (isinstance(self.spec, str) and len(self.spec) <= MAX_SPEC)
+        _need(ok, "meta.spec_toml", "the text of the spec file", self.spec)
+
+    def _row(self, r: Any, where: str) -> Row:
+        d = self.dim
+        ok = isinstance(r, list) and len(r) == d + 2 and r[d] in ("<=", "<")
+        _need(ok, where, f'[a_1, …, a_{d}, "<=" or "<", b]', r)
+        nums = [number(v, f"{where}[{j}]") for j, v in enumerate(r) if j != d]
+        ok = all(abs(q.numerator) < SHORT and q.denominator < SHORT for q in nums)
+        _need(ok, where, "short rationals (below 2^31)", r)
+        return tuple(nums[:d]), nums[d], r[d] == "<"
+
+    def _pieces(self, v: Any, where: str) -> Pieces:
+        out = []
+        for i, runs in enumerate(_list(v, where, MAX_ROWS)):
+            idx: list[int] = []
+            for k, run in enumerate(_list(runs, f"{where}[{i}]", MAX_ROWS)):
+                w, n = f"{where}[{i}][{k}]", len(self.rows)
+                start = _int(_list(run, w, 2, 2)[0], w, n)
+                idx.extend(range(start, _int(run[1], w, n + 1, start + 1)))
+            self.refs += len(idx)  # runs are short to write but expand: cap what they cost
+            _need(self.refs <= MAX_REFS, where, f"at most {MAX_REFS} row references in all", v)
+            out.append(idx)
+        return out
+
+    def _graph(self, doc: Any, where: str) -> dict[str, Any]:
+        g = _obj(doc, where, {"format", "version", "dim", "source", "finals", "vertices", "edges"})
+        ok = (g["format"], g["version"], g["dim"]) == (GRAPH_FORMAT, 1, self.dim)
+        _need(ok, where, f"format {GRAPH_FORMAT!r}, version 1, dim {self.dim}", g["format"])
+        verts = g["vertices"]
+        ok = isinstance(verts, dict) and 0 < len(verts) <= MAX_VERTICES
+        _need(ok, f"{where}.vertices", f"an object of 1 to {MAX_VERTICES} vertices", verts)
+        V = {
+            _names(v, where): self._pieces(p, f"{where}.vertices[{v!r}]") for v, p in verts.items()
+        }
+        E: dict[tuple[str, str], Pieces] = {}
+        for i, e in enumerate(_list(g["edges"], f"{where}.edges", MAX_EDGES)):
+            w = f"{where}.edges[{i}]"
+            key = _names(_list(e, w, 3, 3)[:2], w, "edge")
+            _need(key[0] in V and key[1] in V and key not in E, w, "a new edge of vertices", e)
+            E[key] = self._pieces(e[2], w)
+        ends = [g["source"], *_list(g["finals"], f"{where}.finals", len(V), 1)]
+        _need(all(_names(v, where) in V for v in ends), where, "a source and finals in V", ends)
+        return {"V": V, "E": E, "source": ends[0], "finals": set(ends[1:])}
+
+    def _step(self, doc: Any, where: str) -> tuple[dict[str, str | None], dict[Key, list[Any]]]:
+        s = _obj(doc, where, {"witness", "certificates"}, frozenset({"info"}))
+        h = s["witness"]
+        _need(isinstance(h, dict) and len(h) <= MAX_VERTICES, f"{where}.witness", "an object", h)
+        for v, t in h.items():
+            _names(v, f"{where}.witness")
+            if t is not None:
+                _names(t, f"{where}.witness[{v!r}]")
+        certs: dict[Key, list[Any]] = {}
+        for i, c in enumerate(_list(s["certificates"], f"{where}.certificates", MAX_OBLIGATIONS)):
+            w = f"{where}.certificates[{i}]"
+            kind = "vertex" if isinstance(c, dict) and "vertex" in c else "edge"
+            c = _obj(c, w, {kind, "onto", "proof"})
+            key = (kind, _names(c[kind], w, kind), _names(c["onto"], w, kind))
+            _need(key not in certs, w, "one certificate per obligation", describe(key))
+            proof = _list(c["proof"], f"{w}.proof", MAX_ROWS)
+            certs[key] = [self._proof(p, f"{w}.proof[{k}]") for k, p in enumerate(proof)]
+        return h, certs
+
+    def _proof(self, doc: Any, where: str) -> tuple[Any, ...]:
+        """A piece's proof: ``("empty", λ)`` or ``("cover", k, [λ per row of Q's piece k])``."""
+        if isinstance(doc, dict) and "empty" in doc:
+            return ("empty", self._lam(_obj(doc, where, {"empty"})["empty"], f"{where}.empty"))
+        p = _obj(doc, where, {"cover", "rows"})
+        rows = []
+        for r, e in enumerate(_list(p["rows"], f"{where}.rows", MAX_ROWS)):
+            w = f"{where}.rows[{r}]"
+            if isinstance(e, dict) and "map" in e:  # a unit multiplier vector
+                rows.append({_int(_obj(e, w, {"map"})["map"], w, MAX_ROWS): Fraction(1)})
+            else:
+                rows.append(self._lam(_obj(e, w, {"lambda"})["lambda"], f"{w}.lambda"))
+        return ("cover", _int(p["cover"], f"{where}.cover", MAX_ROWS), rows)
+
+    def _lam(self, doc: Any, where: str) -> dict[int, Fraction]:
+        # Carathéodory: dim + 1 multipliers always suffice, and the cap bounds the arithmetic
+        lam = {}
+        for e in _list(doc, where, self.dim + 1, 1):
+            lam[_int(_list(e, where, 2, 2)[0], where, MAX_ROWS)] = number(e[1], where)
+        _need(len(lam) == len(doc), where, "one multiplier per row", doc)
+        return lam
+
+
+def _farkas(rows: list[Row], piece: list[int], lam: dict[int, Fraction], t: Row, at: str) -> None:
+    """``λ >= 0``, ``Σ λ_i a_i = q`` and ``Σ λ_i b_i <= d`` (``<`` needs a strict row or slack)."""
+    q, d, strict = t
+    comb, s, strict_used = [Fraction(0)] * len(q), Fraction(0), False
     for i, v in lam.items():
-        a, b, st = table.row(piece[i])
-        for j in range(table.dim):
-            comb[j] += v * a[j]
+        if not (i < len(piece) and v >= 0):
+            raise Refuted(f"{at}: row {i} is not a row of the piece or has a negative multiplier")
+        a, b, st = rows[piece[i]]
+        for j, aj in enumerate(a):
+            comb[j] += v * aj
         s += v * b
         strict_used = strict_used or (st and v > 0)
     if tuple(comb) != q:
-        raise Refuted(f"{where}: the multipliers combine to {comb}, not to the row's normal {q}")
+        raise Refuted(f"{at}: the multipliers do not combine to the normal of the row they prove")
     if s > d or (s == d and strict and not strict_used):
-        raise Refuted(f"{where}: the combined offset {s} does not imply the bound {d}")
+        raise Refuted(f"{at}: the combined offset {show(s)} does not imply the bound {show(d)}")
 
 
 def check_subset(
-    table: Table, P: list[list[int]], Q: list[list[int]], proof: Any, where: str = "proof"
+    rows: list[Row], dim: int, P: Pieces, Q: Pieces, proof: list[Any], at: str
 ) -> None:
-    """Raise :class:`Refuted` unless ``proof`` shows every piece of P inside some piece of Q."""
-    if not isinstance(proof, list) or len(proof) != len(P):
-        raise Malformed(f"{where}: needs one entry per piece of P ({len(P)})")
-    zero = (tuple(Fraction(0) for _ in range(table.dim)), Fraction(0), True)
+    """Raise :class:`Refuted` unless ``proof`` puts every piece of P inside some piece of Q."""
+    if len(proof) != len(P):
+        raise Refuted(f"{at}: {len(proof)} proof entries for {len(P)} pieces")
     for i, (piece, entry) in enumerate(zip(P, proof, strict=True)):
-        w = f"{where}[{i}]"
-        if not isinstance(entry, dict):
-            raise Malformed(f"{w}: expected an object")
-        if "empty" in entry:
-            _farkas(table, piece, _multipliers(entry["empty"], len(piece), w), zero, w)
+        if entry[0] == "empty":
+            zero = ((Fraction(0),) * dim, Fraction(0), True)
+            _farkas(rows, piece, entry[1], zero, f"{at}: proof[{i}].empty")
             continue
-        k = entry.get("cover")
-        if not isinstance(k, int) or isinstance(k, bool) or not 0 <= k < len(Q):
-            raise Malformed(f"{w}: 'cover' must index a piece of Q (0..{len(Q) - 1})")
-        rows = entry.get("rows")
-        if not isinstance(rows, list) or len(rows) != len(Q[k]):
-            raise Malformed(f"{w}: needs one entry per row of Q's piece {k} ({len(Q[k])})")
-        for r, (t_q, e) in enumerate(zip(Q[k], rows, strict=True)):
-            wr = f"{w}.rows[{r}]"
-            if isinstance(e, dict) and "map" in e:
-                m = e["map"]
-                if not _is_int(m) or not 0 <= m < len(piece):
-                    raise Malformed(f"{wr}: 'map' must index a row of the piece")
-                if piece[m] == t_q:
-                    continue
-                _farkas(table, piece, {m: Fraction(1)}, table.row(t_q), wr)
-            elif isinstance(e, dict) and "lambda" in e:
-                _farkas(table, piece, _multipliers(e["lambda"], len(piece), wr), table.row(t_q), wr)
-            else:
-                raise Malformed(f"{wr}: expected {{'map': i}} or {{'lambda': [...]}}")
+        _, k, lams = entry
+        if k >= len(Q) or len(lams) != len(Q[k]):
+            raise Refuted(f"{at}: proof[{i}] needs a piece of Q and one entry per row of it")
+        for r, (t, lam) in enumerate(zip(Q[k], lams, strict=True)):
+            m = next(iter(lam))
+            if not (len(lam) == 1 and lam[m] == 1 and m < len(piece) and piece[m] == t):
+                _farkas(rows, piece, lam, rows[t], f"{at}: proof[{i}].rows[{r}]")
 
 
-def check_certificate(doc: Any) -> None:
-    """Check a stand-alone subset certificate (format ``autospec.subset-certificate``)."""
-    if not isinstance(doc, dict) or doc.get("format") != SUBSET_FORMAT:
-        raise Malformed(f"not a certificate: 'format' must be {SUBSET_FORMAT!r}")
-    if doc.get("version") != 1:
-        raise Malformed(f"unsupported version {doc.get('version')!r}")
-    table = Table(doc.get("rows"), doc.get("dim"))
-    check_subset(
-        table, table.pieces(doc.get("P"), "P"), table.pieces(doc.get("Q"), "Q"), doc.get("proof")
-    )
-
-
-EXPORT_FORMAT = "autospec.certified-refinement"
-GRAPH_FORMAT = "autospec.graph"
-
-
-def derive(
-    g: tuple[list[str], list[tuple[str, str]], str, list[str]],
-    gr: tuple[list[str], list[tuple[str, str]], str, list[str]],
-    h: dict[str, str | None],
-) -> tuple[list[str], list[tuple[str, str, str, str]]]:
-    """The obligations of one refinement step (DESIGN.md §5), from the two graphs' structure and
-    the witness ``h``. Graphs are ``(vertices, edges, source, finals)``.
-
-    Returns the structural violations (empty if none) and the subset obligations as tuples
-    ``(key, kind, item_of_G_r, item_of_G)``: ``("vertex", v, h(v))`` means ``β_r(v) ⊆ β(h v)``,
-    ``("edge", "x->y", "a->b")`` means ``β_r(x → y) ⊆ β(a → b)`` for the macro-edge onto ``a → b``.
-    """
-    (V, E, src, fin), (Vr, Er, srcr, finr) = g, gr
-    errors: list[str] = []
+def derive(G: dict[str, Any], Gr: dict[str, Any], h: dict[str, Any]) -> tuple[list[str], list[Key]]:
+    """Structural violations and subset obligations of the step ``G ⇝ G_r`` under the witness
+    ``h`` (DESIGN.md §5). Graphs are ``{"V": vertices, "E": edges, "source", "finals"}``."""
+    V, E, Vr, Er = G["V"], G["E"], list(Gr["V"]), list(Gr["E"])
     if set(h) != set(Vr):
-        errors.append(
-            f"the witness must map exactly the vertices of G_r; differs on "
-            f"{sorted(set(h) ^ set(Vr))}"
-        )
-        return errors, []
-    for v, t in h.items():
-        if t is not None and t not in V:
-            errors.append(f"witness maps {v!r} to {t!r}, which is not a vertex of G")
-    if h.get(srcr) != src:
-        errors.append(f"the source {srcr!r} of G_r must map to the source {src!r} of G")
-    for f in finr:
-        if h.get(f) not in fin:
-            errors.append(
-                f"final vertex {f!r} of G_r maps to {h.get(f)!r}, not a final vertex of G"
-            )
+        diff = sorted(set(h) ^ set(Vr))[:3]
+        return [f"the witness must map exactly the vertices of G_r; differs on {show(diff)}"], []
+    errors = [f"the witness maps {show(v)} to {show(t)}, which is not a vertex of G"
+              for v, t in h.items() if t is not None and t not in V]  # fmt: skip
+    if h[Gr["source"]] != G["source"]:
+        errors.append(f"the source {show(Gr['source'])} of G_r must map to the source of G")
+    errors += [f"final vertex {show(f)} of G_r maps to {show(h[f])}, not a final vertex of G"
+               for f in sorted(Gr["finals"]) if h[f] not in G["finals"]]  # fmt: skip
     succ: dict[str, list[str]] = {v: [] for v in Vr}
+    indeg = dict.fromkeys(Vr, 0)
     for x, y in Er:
         succ[x].append(y)
-    cyc = _cycle(Vr, succ)
-    if cyc:
-        errors.append(f"G_r has a cycle {' -> '.join(cyc)}")
-        return errors, []
-    gedges = set(E)
-    obligations: list[tuple[str, str, str, str]] = []
-    for v in Vr:
-        if h[v] is not None:
-            obligations.append((f"vertex {v}", "vertex", v, str(h[v])))
-    ends = _mapped_ends(succ, h)
-    for a in Vr:
-        ha = h[a]
-        if ha is None:
-            continue
-        # every edge on a path a -> (unmapped)* -> b, with every mapped b it can lead to
-        seen, todo, edges_from = {a}, [a], []
-        while todo:
-            x = todo.pop()
-            for y in succ[x]:
-                edges_from.append((x, y))
-                if h[y] is None and y not in seen:
-                    seen.add(y)
-                    todo.append(y)
-        for x, y in edges_from:
-            for b in [y] if h[y] is not None else sorted(ends[y]):
-                hb = str(h[b])
-                if (ha, hb) not in gedges:
-                    errors.append(f"macro-edge {a} -> {b} maps onto {ha} -> {hb}, not an edge of G")
-                    continue
-                obligations.append(
-                    (f"edge {x}->{y} in {a}=>{b}", "edge", f"{x}->{y}", f"{ha}->{hb}")
-                )
-    unique = list(dict.fromkeys(obligations))
-    return sorted(set(errors), key=errors.index), unique
+        indeg[y] += 1
+    order = [v for v in Vr if indeg[v] == 0]
+    for x in order:  # Kahn's algorithm: the list grows while it is walked
+        for y in succ[x]:
+            indeg[y] -= 1
+            if indeg[y] == 0:
+                order.append(y)
+    if len(order) < len(Vr):
+        return [*errors, f"G_r has a cycle through {show([v for v in Vr if indeg[v]][:3])}"], []
+    obligations: list[Key] = [("vertex", v, h[v]) for v in Vr if h[v] is not None]
+    # S: images of the mapped vertices a path through unmapped ones comes from; T: goes to
+    S = {v: set() if h[v] is None else {h[v]} for v in Vr}
+    T = {v: set() if h[v] is None else {h[v]} for v in Vr}
+    for x in order:
+        for y in succ[x]:
+            if h[y] is None:
+                S[y] |= S[x]
+    for x in reversed(order):
+        for y in succ[x]:
+            if h[x] is None:
+                T[x] |= T[y]
+    for x, y in Er:
+        for a in sorted(S[x]):
+            for b in sorted(T[y]):
+                if (a, b) in E:
+                    obligations.append(("edge", (x, y), (a, b)))
+                else:
+                    errors.append(f"a path through {x} -> {y} maps onto {a} -> {b}, not an edge")
+                if len(obligations) + len(errors) > MAX_OBLIGATIONS:
+                    raise Malformed(f"the step has more than {MAX_OBLIGATIONS} obligations")
+    return list(dict.fromkeys(errors)), obligations
 
 
-def _mapped_ends(succ: dict[str, list[str]], h: dict[str, str | None]) -> dict[str, set[str]]:
-    """For each unmapped vertex, the mapped vertices reachable through unmapped ones."""
-    memo: dict[str, set[str]] = {}
-
-    def ends(w: str) -> set[str]:
-        if w not in memo:
-            memo[w] = set()
-            out: set[str] = set()
-            for y in succ[w]:
-                out |= {y} if h[y] is not None else ends(y)
-            memo[w] = out
-        return memo[w]
-
-    return {w: ends(w) for w in succ if h[w] is None}
-
-
-def _cycle(V: list[str], succ: dict[str, list[str]]) -> list[str] | None:
-    state = dict.fromkeys(V, 0)
-    for root in V:
-        if state[root]:
-            continue
-        stack = [(root, iter(succ[root]))]
-        path = [root]
-        state[root] = 1
-        while stack:
-            u, it = stack[-1]
-            nxt = next(it, None)
-            if nxt is None:
-                state[u] = 2
-                stack.pop()
-                path.pop()
-            elif state[nxt] == 1:
-                return [*path[path.index(nxt) :], nxt]
-            elif state[nxt] == 0:
-                state[nxt] = 1
-                stack.append((nxt, iter(succ[nxt])))
-                path.append(nxt)
-    return None
-
-
-class _Graph:
-    def __init__(self, doc: Any, table: Table, where: str) -> None:
-        if not isinstance(doc, dict) or doc.get("format") != GRAPH_FORMAT:
-            raise Malformed(f"{where}: not a graph ('format' must be {GRAPH_FORMAT!r})")
-        verts, edges = doc.get("vertices"), doc.get("edges")
-        if not isinstance(verts, dict) or not isinstance(edges, list):
-            raise Malformed(f"{where}: 'vertices' must be an object and 'edges' a list")
-        self.regions = {v: table.pieces(p, f"{where}.vertices.{v}") for v, p in verts.items()}
-        self.safe: dict[str, list[list[int]]] = {}
-        self.edges: list[tuple[str, str]] = []
-        for i, e in enumerate(edges):
-            if not (isinstance(e, list) and len(e) == 3 and all(x in verts for x in e[:2])):
-                raise Malformed(f"{where}.edges[{i}]: expected [from, to, pieces] over vertices")
-            key = f"{e[0]}->{e[1]}"
-            if key in self.safe:
-                raise Malformed(f"{where}.edges[{i}]: duplicate edge {key}")
-            self.edges.append((e[0], e[1]))
-            self.safe[key] = table.pieces(e[2], f"{where}.edges[{i}]")
-        self.source, finals = doc.get("source"), doc.get("finals")
-        if (
-            self.source not in verts
-            or not isinstance(finals, list)
-            or not finals
-            or any(f not in verts for f in finals)
-        ):
-            raise Malformed(f"{where}: source and finals must be vertices")
-        self.finals: list[str] = list(finals)
-
-    def structure(self) -> tuple[list[str], list[tuple[str, str]], str, list[str]]:
-        return list(self.regions), self.edges, str(self.source), self.finals
-
-    def region(self, kind: str, item: str) -> list[list[int]]:
-        return self.regions[item] if kind == "vertex" else self.safe[item]
+def check_chain(chain: Chain) -> int:
+    """Check every step of a validated chain; returns the number of obligations checked."""
+    n = 0
+    for i, (h, certs) in enumerate(chain.steps):
+        G, Gr = chain.graphs[i], chain.graphs[i + 1]
+        errors, obligations = derive(G, Gr, h)
+        missing = [f"no certificate for {describe(k)}" for k in obligations if k not in certs]
+        extra = set(certs) - set(obligations)
+        errors += [*missing, *(f"{describe(k)} is not an obligation" for k in sorted(extra))]
+        if errors:
+            raise Refuted(f"steps[{i}]: {errors[0]}")
+        n += len(obligations)
+        for key in obligations:
+            side = "V" if key[0] == "vertex" else "E"
+            at = f"steps[{i}] ({describe(key)})"
+            check_subset(chain.rows, chain.dim, Gr[side][key[1]], G[side][key[2]], certs[key], at)
+    return n
 
 
 def check_export(doc: Any) -> int:
-    """Check a certified refinement chain; returns the number of obligations checked."""
-    if not isinstance(doc, dict) or doc.get("format") != EXPORT_FORMAT:
-        raise Malformed(f"not a certified refinement: 'format' must be {EXPORT_FORMAT!r}")
-    if doc.get("version") != 1:
-        raise Malformed(f"unsupported version {doc.get('version')!r}")
-    table = Table(doc.get("rows"), doc.get("dim"))
-    gdocs, steps = doc.get("graphs"), doc.get("steps")
-    if not isinstance(gdocs, list) or not gdocs or not isinstance(steps, list):
-        raise Malformed("'graphs' must be a non-empty list and 'steps' a list")
-    if len(steps) != len(gdocs) - 1:
-        raise Malformed(f"{len(gdocs)} graphs need {len(gdocs) - 1} steps, found {len(steps)}")
-    graphs = [_Graph(g, table, f"graphs[{i}]") for i, g in enumerate(gdocs)]
-    checked = 0
-    for i, step in enumerate(steps):
-        w = f"steps[{i}]"
-        if not isinstance(step, dict) or not isinstance(step.get("witness"), dict):
-            raise Malformed(f"{w}: needs a 'witness' object")
-        h = step["witness"]
-        if not all(isinstance(t, str) or t is None for t in h.values()):
-            raise Malformed(f"{w}.witness: values are vertex names or null")
-        certs = step.get("certificates")
-        if not isinstance(certs, dict):
-            raise Malformed(f"{w}: 'certificates' must map obligation keys to proofs")
-        G, Gr = graphs[i], graphs[i + 1]
-        errors, obligations = derive(G.structure(), Gr.structure(), h)
-        if errors:
-            raise Refuted(f"{w}: {errors[0]}")
-        for key, kind, item_r, item in obligations:
-            if key not in certs:
-                raise Refuted(f"{w}: no certificate for the obligation {key!r}")
-            check_subset(
-                table,
-                Gr.region(kind, item_r),
-                G.region(kind, item),
-                certs[key],
-                f"{w}.certificates[{key!r}]",
-            )
-            checked += 1
-    return checked
+    """Validate and check a certified export; returns the number of obligations checked."""
+    return check_chain(Chain(doc))
+
+
+def _unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    dup = [k for k, n in Counter(k for k, _ in pairs).items() if n > 1]
+    _need(not dup, "a JSON object", "distinct keys", dup[:3])
+    return dict(pairs)
+
+
+def read(path: str) -> Any:
+    """The JSON document at ``path``, size capped; duplicate keys refused."""
+    with open(path, "rb") as f:
+        data = f.read(MAX_BYTES + 1)
+    _need(len(data) <= MAX_BYTES, path, f"at most {MAX_BYTES} bytes", f"{len(data)} or more")
+    try:
+        return json.loads(data, object_pairs_hook=_unique)
+    except RecursionError as exc:  # the json module's own depth guard
+        raise Malformed("the JSON is nested too deeply") from exc
+    except ValueError as exc:  # also integers of more than 4300 digits
+        raise Malformed(f"not JSON: {show(str(exc))}") from exc
+
+
+def verify_file(path: str) -> tuple[int, str, Chain | None]:
+    """``(exit code, verdict, chain)``: the whole verdict, decided before anything is printed."""
+    try:
+        chain = Chain(read(path))
+        n = check_chain(chain)
+    except OSError as exc:
+        return 2, f"unreadable: {exc.strerror or exc}", None
+    except Malformed as exc:
+        return 2, f"unreadable: {exc}", None
+    except Refuted as exc:
+        return 1, f"REFUTED: {exc}", None
+    except Exception as exc:  # a shape the checks above did not anticipate: never a pass
+        return 2, f"unreadable: {type(exc).__name__}: {show(str(exc))}", None
+    return 0, f"certified ({n} obligations, {len(chain.steps)} refinement steps)", chain
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -362,26 +354,11 @@ def main(argv: list[str] | None = None) -> int:
     if len(args) != 1:
         print("usage: python -m verify.checker FILE", file=sys.stderr)
         return 2
-    try:
-        with open(args[0], encoding="utf-8") as f:
-            doc = json.load(f)
-        if isinstance(doc, dict) and doc.get("format") == EXPORT_FORMAT:
-            n = check_export(doc)
-            what = f"certified ({n} obligations, {len(doc['steps'])} refinement steps)"
-        else:
-            check_certificate(doc)
-            what = "certified"
-    except (OSError, ValueError, Malformed) as exc:
-        print(f"{args[0]}: unreadable: {exc}", file=sys.stderr)
-        return 2
-    except Refuted as exc:
-        print(f"{args[0]}: REFUTED: {exc}")
-        return 1
-    except Exception as exc:  # a shape the checks above did not anticipate: never a pass
-        print(f"{args[0]}: unreadable: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 2
-    print(f"{args[0]}: {what}")
-    return 0
+    code, what, chain = verify_file(args[0])
+    if chain is not None:
+        what = f"chain {what}; {NO_SPEC if chain.spec is None else NOT_COMPILED}"
+    print(f"{args[0]}: {what}", file=sys.stderr if code == 2 else sys.stdout)
+    return code
 
 
 if __name__ == "__main__":

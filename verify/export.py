@@ -17,7 +17,7 @@ from spectrl.atomic import atomic_write_text
 from spectrl.errors import VerificationError
 from spectrl.graph import AbstractGraph
 from spectrl.regions import RowTable
-from verify.checker import EXPORT_FORMAT
+from verify.checker import FORMAT, VERSION
 from verify.witness import StepReport, Witness
 
 
@@ -57,8 +57,8 @@ class CertifiedChain:
         table = RowTable(self.initial.dim)
         graphs = [g.to_json(table) for g in self.graphs]
         return {
-            "format": EXPORT_FORMAT,
-            "version": 1,
+            "format": FORMAT,
+            "version": VERSION,
             "dim": self.initial.dim,
             "meta": dict(meta or {}),
             "rows": table.to_json(),

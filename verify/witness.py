@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from spectrl.graph import AbstractGraph
+from spectrl.graph import AbstractGraph, EdgeKey
 from spectrl.regions import Region
 from verify import checker
 from verify.certificates import certify_subset
@@ -27,16 +27,25 @@ Witness = Mapping[str, str | None]
 class Obligation:
     """``P ⊆ Q`` with ``P`` a region of ``G_r`` and ``Q`` the region of ``G`` it must refine."""
 
-    key: str
+    key: str  # for people: "vertex v" or "edge x->y in a=>b" (never parsed back)
     kind: str  # "vertex" or "edge"
-    item_r: str  # vertex name or "x->y" in G_r
-    item: str  # vertex name or "a->b" in G
+    item_r: str | EdgeKey  # the vertex or the edge (x, y) of G_r
+    item: str | EdgeKey  # the vertex or the edge (a, b) of G it must refine
     P: Region
     Q: Region
 
+    @property
+    def ident(self) -> checker.Key:
+        return (self.kind, self.item_r, self.item)
+
     def describe(self) -> str:
-        what = "β_r" if self.kind == "vertex" else "safe_r"
-        return f"{self.key}: {what}({self.item_r}) ⊆ β({self.item})"
+        return f"{self.key}: {checker.describe(self.ident)}"
+
+    def to_json(self, proof: list[dict[str, Any]]) -> dict[str, Any]:
+        """The certificate entry of the export: the obligation named by its items, and the proof."""
+        if self.kind == "vertex":
+            return {"vertex": self.item_r, "onto": self.item, "proof": proof}
+        return {"edge": list(self.item_r), "onto": list(self.item), "proof": proof}
 
 
 @dataclass(frozen=True)
@@ -78,17 +87,12 @@ class StepReport:
                 return f"{r.obligation.describe()} holds but no certificate could be built"
         return None
 
-    def certificates(self) -> dict[str, list[dict[str, Any]]]:
-        return {r.obligation.key: r.proof for r in self.results if r.proof is not None}
+    def certificates(self) -> list[dict[str, Any]]:
+        return [r.obligation.to_json(r.proof) for r in self.results if r.proof is not None]
 
 
-def _structure(g: AbstractGraph) -> tuple[list[str], list[tuple[str, str]], str, list[str]]:
-    return list(g.vertices), list(g.edges), g.source, sorted(g.finals)
-
-
-def _split(key: str) -> tuple[str, str]:
-    a, b = key.split("->")
-    return a, b
+def _structure(g: AbstractGraph) -> dict[str, Any]:
+    return {"V": g.vertices, "E": g.edges, "source": g.source, "finals": g.finals}
 
 
 def derive_obligations(
@@ -97,13 +101,18 @@ def derive_obligations(
     """Structural violations and subset obligations of the step ``G ⇝ G_r`` under ``h``."""
     if G.dim != G_r.dim:
         return [f"G has dimension {G.dim} but G_r has dimension {G_r.dim}"], []
-    errors, raw = checker.derive(_structure(G), _structure(G_r), dict(h))
+    try:
+        errors, raw = checker.derive(_structure(G), _structure(G_r), dict(h))
+    except checker.Malformed as exc:  # a cap on the number of obligations
+        return [str(exc)], []
     out = []
-    for key, kind, item_r, item in raw:
+    for kind, item_r, item in raw:
         if kind == "vertex":
+            key = f"vertex {item_r}"
             P, Q = G_r.vertices[item_r], G.vertices[item]
         else:
-            P, Q = G_r.edges[_split(item_r)], G.edges[_split(item)]
+            key = f"edge {item_r[0]}->{item_r[1]} in {item[0]}=>{item[1]}"
+            P, Q = G_r.edges[item_r], G.edges[item]
         out.append(Obligation(key, kind, item_r, item, P, Q))
     return errors, out
 
@@ -146,8 +155,8 @@ def _recheck(G: AbstractGraph, G_r: AbstractGraph, h: Witness, report: StepRepor
 
     table = RowTable(G.dim)
     doc = {
-        "format": checker.EXPORT_FORMAT,
-        "version": 1,
+        "format": checker.FORMAT,
+        "version": checker.VERSION,
         "dim": G.dim,
         "graphs": [G.to_json(table), G_r.to_json(table)],
         "steps": [{"witness": dict(h), "certificates": report.certificates()}],
