@@ -19,6 +19,10 @@ class InvalidCoefficientError(RegionError):
     """A coefficient is NaN, infinite, or too large to be a short rational."""
 
 
+class RegionTooLargeError(RegionError):
+    """A region operation would make more pieces than its cap (nested complements explode)."""
+
+
 class DimensionMismatchError(RegionError):
     """Two operands live in spaces of different dimension."""
 

@@ -22,11 +22,16 @@ the name of another region. Numbers are ints, decimals (read exactly from their 
 ``1/10``) or ``"p/q"`` strings. Every named region must be non-empty; ``achieve`` targets and the
 initial region must also be bounded (they are sampled and drawn). Errors are
 :class:`~spectrl.errors.SpecError` messages ``file:line:col: what was expected``.
+
+A spec file may come from anyone (an export records one), so its work is bounded before it is
+done: the text, the dimension, the nesting, the formula and each region operation are capped
+(``MAX_*`` below), and numbers are checked against their grammar before any arithmetic.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -39,13 +44,25 @@ from spectrl.compile import compile_formula
 from spectrl.errors import AutoSpecError, SpecError
 from spectrl.formula import NAME_RE, Achieve, Ensuring, Formula, Seq, check_name, format_formula
 from spectrl.graph import AbstractGraph
-from spectrl.parser import FormulaSyntaxError, parse_formula
+from spectrl.parser import FormulaSyntaxError, parse_formula, tokenize
 from spectrl.regions import Polytope, Region
-from spectrl.regions.rational import exact
+from spectrl.regions.rational import exact, parse_number, show_number
 from spectrl.tomltext import Locator, key_text, value_text
 
 TOP_KEYS = ("name", "env", "dim", "coords", "initial", "formula", "description", "regions")
 KINDS = ("box", "polytope", "union", "intersection", "difference", "complement")
+
+#: caps on what a spec file may make the loader do (each is far above any real spec)
+MAX_CHARS, MAX_DIM, MAX_REGIONS, MAX_NESTING = 1 << 20, 64, 1000, 32
+#: formula tokens: the formula is parsed and compiled recursively, so its size is its depth
+MAX_TOKENS = 256
+#: candidate pieces per region operation; each costs an LP (nested complements explode)
+MAX_PIECES = 1000
+
+# strings and comments, so that brackets inside them do not count as nesting
+_TOML_TEXT = re.compile(
+    r'"""(?:\\.|[^\\])*?"""|\'\'\'.*?\'\'\'|"(?:\\.|[^"\\\n])*"|\'[^\'\n]*\'|#[^\n]*', re.S
+)
 
 
 @dataclass(frozen=True)
@@ -93,7 +110,11 @@ class Spec:
 def load_spec(path: str | os.PathLike[str]) -> Spec:
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        with open(p, "rb") as f:
+            data = f.read(MAX_CHARS + 1)
+        if len(data) > MAX_CHARS:
+            raise SpecError(f"{p}: a spec file has at most {MAX_CHARS} bytes")
+        text = data.decode("utf-8")
     except OSError as exc:
         raise SpecError(f"{p}: cannot read the spec file: {exc.strerror or exc}") from exc
     except UnicodeDecodeError as exc:
@@ -106,18 +127,35 @@ def loads_spec(text: str, filename: str = "<string>") -> Spec:
 
 
 # ----------------------------------------------------------------------------- loading
-class _NonFinite:
-    """What ``tomllib`` hands us for ``nan``/``inf``: kept so the error can say where."""
+class _BadNumber:
+    """What ``tomllib`` hands us for a float we refuse (``nan``, ``1e999999999``): kept so the
+    error can say where, instead of computing ``10**999999999``."""
 
-    def __init__(self, text: str) -> None:
-        self.text = text
+    def __init__(self, text: str, why: str) -> None:
+        self.text, self.why = text, why
+
+    def __repr__(self) -> str:
+        return show_number(self.text)
 
 
-def _parse_float(text: str) -> Fraction | _NonFinite:
+def _parse_float(text: str) -> Fraction | _BadNumber:
     t = text.replace("_", "")
     if t.lstrip("+-") in ("nan", "inf"):
-        return _NonFinite(t)
-    return Fraction(t)
+        return _BadNumber(t, f"is {t}; regions need finite numbers")
+    try:
+        return parse_number(t)
+    except AutoSpecError as exc:
+        return _BadNumber(t, str(exc).removeprefix("coefficient "))
+
+
+def _nesting(text: str) -> int:
+    """How deeply arrays and inline tables nest, found without recursing (``tomllib`` recurses
+    once per level, so a deep file would exhaust the stack before it is rejected)."""
+    depth = deepest = 0
+    for c in re.sub(r"[^\[\]{}]", "", _TOML_TEXT.sub("", text)):
+        depth += 1 if c in "[{" else -1
+        deepest = max(deepest, depth)
+    return deepest
 
 
 class _Loader:
@@ -137,10 +175,18 @@ class _Loader:
         return self.loc.key(key)
 
     def spec(self) -> Spec:
+        if len(self.text) > MAX_CHARS:
+            raise self.fail(f"a spec file has at most {MAX_CHARS} characters")
+        if _nesting(self.text) > MAX_NESTING:
+            raise self.fail(f"arrays and tables nest more than {MAX_NESTING} deep")
         try:
             doc = tomllib.loads(self.text, parse_float=_parse_float)
         except tomllib.TOMLDecodeError as exc:
             raise SpecError(f"{self.file}: not valid TOML: {exc}") from exc
+        except ValueError as exc:  # int() refuses integers of more than 4300 digits
+            raise SpecError(f"{self.file}: not valid TOML: an integer has too many digits") from exc
+        except RecursionError as exc:  # a backstop for the nesting cap above
+            raise SpecError(f"{self.file}: not valid TOML: nested too deeply") from exc
         for k in doc:
             if k not in TOP_KEYS:
                 raise self.fail(
@@ -150,8 +196,12 @@ class _Loader:
         env = self.string(doc, "env")
         description = self.string(doc, "description")
         dim = doc.get("dim")
-        if not isinstance(dim, int) or isinstance(dim, bool) or dim < 1:
-            raise self.fail(f"'dim' must be a positive integer, got {dim!r}", self.at_key("dim"))
+        if not isinstance(dim, int) or isinstance(dim, bool) or not 1 <= dim <= MAX_DIM:
+            raise self.fail(
+                f"'dim' must be a positive integer (at most {MAX_DIM}), "
+                f"got {show_number(repr(dim))}",
+                self.at_key("dim"),
+            )
         coords = doc.get("coords")
         if coords is not None:
             ok = isinstance(coords, list) and all(isinstance(c, str) and c for c in coords)
@@ -162,8 +212,8 @@ class _Loader:
                     self.at_key("coords"),
                 )
         regions = doc.get("regions")
-        if not isinstance(regions, dict) or not regions:
-            raise self.fail("expected a [regions] table with at least one region")
+        if not isinstance(regions, dict) or not 0 < len(regions) <= MAX_REGIONS:
+            raise self.fail(f"expected a [regions] table with 1 to {MAX_REGIONS} regions")
         self.dim = dim
         self.defs = regions
         for rname in regions:
@@ -184,6 +234,17 @@ class _Loader:
             self.bounded(initial, "the initial region")
         ftext = self.string(doc, "formula", required=True)
         assert ftext is not None
+        try:
+            n_tokens = len(tokenize(ftext))
+        except FormulaSyntaxError as exc:
+            where = self.loc.in_string("formula", exc.offset)
+            raise self.fail(f"in the formula: {exc.message}", where) from exc
+        if n_tokens > MAX_TOKENS:
+            raise self.fail(
+                f"the formula has more than {MAX_TOKENS} tokens; name parts of it as regions "
+                "or split the task",
+                self.at_key("formula"),
+            )
         try:
             formula = parse_formula(ftext, self.resolved)
         except FormulaSyntaxError as exc:
@@ -228,9 +289,11 @@ class _Loader:
         if rname in self.resolving:
             cycle = " -> ".join([*self.resolving[self.resolving.index(rname) :], rname])
             raise self.fail(f"regions refer to each other in a cycle: {cycle}", where)
+        if len(self.resolving) >= MAX_NESTING:  # checked before recursing: the stack is finite
+            raise self.fail(f"regions refer to each other more than {MAX_NESTING} deep", where)
         self.resolving.append(rname)
         try:
-            reg = self.region(self.defs[rname], rname, f"regions.{rname}")
+            reg = self.region(self.defs[rname], rname, f"regions.{rname}", 0)
         except SpecError:
             raise
         except AutoSpecError as exc:  # a RegionError from the region algebra
@@ -241,10 +304,12 @@ class _Loader:
         self.resolved[rname] = reg
         return reg
 
-    def region(self, d: Any, owner: str, what: str) -> Region:
+    def region(self, d: Any, owner: str, what: str, depth: int) -> Region:
         where = self.loc.region(owner)
         if isinstance(d, str):
             return self.named(d, owner)
+        if depth >= MAX_NESTING:  # dotted keys nest tables without brackets
+            raise self.fail(f"regions.{owner}: regions nest more than {MAX_NESTING} deep", where)
         if not isinstance(d, dict) or len(d) != 1 or next(iter(d)) not in KINDS:
             got = sorted(d) if isinstance(d, dict) else type(d).__name__
             raise self.fail(
@@ -275,17 +340,17 @@ class _Loader:
             return Region.lift(Polytope.from_rows(A, b, strict, dim=self.dim))
         if kind == "difference":
             of, minus = self.fields(v, sub, ("of", "minus"), ())
-            return self.region(of, owner, f"{sub}.of").difference(
-                self.region(minus, owner, f"{sub}.minus")
+            return self.region(of, owner, f"{sub}.of", depth + 1).difference(
+                self.region(minus, owner, f"{sub}.minus", depth + 1), max_pieces=MAX_PIECES
             )
         if kind == "complement":
-            return self.region(v, owner, sub).complement()
+            return self.region(v, owner, sub, depth + 1).complement(MAX_PIECES)
         if not isinstance(v, list) or not v:
             raise self.fail(f"{sub}: expected a non-empty list of regions", where)
-        parts = [self.region(x, owner, f"{sub}[{i}]") for i, x in enumerate(v)]
+        parts = [self.region(x, owner, f"{sub}[{i}]", depth + 1) for i, x in enumerate(v)]
         out = parts[0]
         for r in parts[1:]:
-            out = out.union(r) if kind == "union" else out.intersect(r)
+            out = out.union(r, MAX_PIECES) if kind == "union" else out.intersect(r, MAX_PIECES)
         return out
 
     def fields(
@@ -314,8 +379,8 @@ class _Loader:
 
     def numbers(self, v: list[Any], what: str, where: tuple[int, int] | None) -> None:
         for i, x in enumerate(v):
-            if isinstance(x, _NonFinite):
-                raise self.fail(f"{what}[{i}] is {x.text}; regions need finite numbers", where)
+            if isinstance(x, _BadNumber):
+                raise self.fail(f"{what}[{i}] {x.why}", where)
             if isinstance(x, bool) or not isinstance(x, int | Fraction | str):
                 raise self.fail(f'{what}[{i}]: expected a number or a "p/q" string', where)
             try:

@@ -8,16 +8,21 @@ shared rows instead of repeating them (DESIGN.md §6). Several regions may share
 
 from __future__ import annotations
 
+import re
 from fractions import Fraction
 from typing import Any
 
 from spectrl.errors import FormatError
 from spectrl.regions.polytope import Polytope, Row
-from spectrl.regions.rational import check_short, to_str
+from spectrl.regions.rational import check_short, show_number, to_str
 from spectrl.regions.region import Region
 
 FORMAT = "autospec.region"
 VERSION = 1
+
+#: what :func:`to_str` writes for a short rational, and nothing else: checked before any arithmetic
+#: (the same grammar as ``verify.checker``, which cannot import this package)
+_EXACT = re.compile(r"-?(?:0|[1-9][0-9]{0,9})(?:/[1-9][0-9]{0,9})?")
 
 
 class RowTable:
@@ -69,13 +74,12 @@ def row_from_json(doc: Any, dim: int, where: str) -> Row:
 
 
 def _num(v: Any, where: str) -> Fraction:
-    if not isinstance(v, str):
-        raise FormatError(f'{where}: numbers are exact rational strings like "3/8", got {v!r}')
-    try:
-        q = Fraction(v)
-    except (ValueError, ZeroDivisionError) as exc:
-        raise FormatError(f"{where}: {v!r} is not a rational number") from exc
-    return check_short(q, where)
+    if not isinstance(v, str) or _EXACT.fullmatch(v) is None:
+        raise FormatError(
+            f'{where}: numbers are exact rational strings like "3/8", got {show_number(repr(v))}'
+        )
+    n, _, d = v.partition("/")
+    return check_short(Fraction(int(n), int(d or "1")), where)
 
 
 def decode_pieces(doc: Any, rows: list[Row], dim: int, where: str) -> Region:

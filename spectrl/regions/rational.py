@@ -8,6 +8,7 @@ is made and must satisfy ``|numerator|, denominator < 2**31``.
 from __future__ import annotations
 
 import math
+import re
 from fractions import Fraction
 from typing import SupportsFloat
 
@@ -19,14 +20,46 @@ Number = int | float | str | Fraction
 #: grid for computed normals (hull facets, separating hyperplanes)
 NORMAL_GRID = 10**6
 
+#: the number texts people write: integers, decimals with an optional exponent, and "p/q"; the
+#: length and exponent are capped before any arithmetic (``Fraction("1e999999999")`` takes minutes)
+MAX_TEXT, MAX_EXPONENT = 64, 40
+_TEXT = re.compile(r"[+-]?(?:(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE]([+-]?[0-9]+))?|[0-9]+/[0-9]+)")
+
+
+def show_number(x: object) -> str:
+    """A number for a message: never a thousand digits."""
+    s = str(x)
+    return s if len(s) <= 40 else f"{s[:20]}… ({len(s)} characters)"
+
 
 def check_short(q: Fraction, what: str = "coefficient") -> Fraction:
     if abs(q.numerator) >= LIMIT or q.denominator >= LIMIT:
         raise InvalidCoefficientError(
-            f"{what} {q} is not a short rational (|numerator| and denominator must be < 2^31); "
-            "round it (e.g. to 6 decimals) or rescale the coordinates"
+            f"{what} {show_number(q)} is not a short rational (|numerator| and denominator must "
+            "be < 2^31); round it (e.g. to 6 decimals) or rescale the coordinates"
         )
     return q
+
+
+def parse_number(text: str, what: str = "coefficient") -> Fraction:
+    """The rational a number's text stands for (``"0.1"`` is 1/10, ``"3/8"`` is 3/8, ``"1e3"`` is
+    1000), checked against the grammar and its caps before any arithmetic."""
+    t = text.strip()
+    m = _TEXT.fullmatch(t) if len(t) <= MAX_TEXT else None
+    if m is None:
+        raise InvalidCoefficientError(
+            f"{what} {show_number(repr(text))} is not a rational number (write an integer, a "
+            f'decimal such as 0.25 or 1e-3, or "p/q"; at most {MAX_TEXT} characters)'
+        )
+    if m.group(1) is not None and abs(int(m.group(1))) > MAX_EXPONENT:
+        raise InvalidCoefficientError(
+            f"{what} {t!r}: exponents beyond ±{MAX_EXPONENT} are refused (no short rational "
+            "has one)"
+        )
+    try:
+        return Fraction(t)
+    except ZeroDivisionError as exc:
+        raise InvalidCoefficientError(f"{what} {t!r} divides by zero") from exc
 
 
 def exact(x: Number, what: str = "coefficient") -> Fraction:
@@ -42,10 +75,7 @@ def exact(x: Number, what: str = "coefficient") -> Fraction:
     elif isinstance(x, int):
         q = Fraction(x)
     elif isinstance(x, str):
-        try:
-            q = Fraction(x.strip())
-        except (ValueError, ZeroDivisionError) as exc:
-            raise InvalidCoefficientError(f"{what} {x!r} is not a rational number") from exc
+        q = parse_number(x, what)
     else:
         f = _finite(x, what)
         q = Fraction(repr(f))

@@ -7,9 +7,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from spectrl.errors import DimensionMismatchError, EmptyInputError, EmptyRegionError, RegionError
+from spectrl.errors import (
+    DimensionMismatchError,
+    EmptyInputError,
+    EmptyRegionError,
+    RegionError,
+    RegionTooLargeError,
+)
 from spectrl.regions.polytope import Polytope, Row, _as_points, rejection_sample
 from spectrl.regions.rational import Number
+
+#: the most candidate pieces one union, intersection or difference may build: differences
+#: multiply pieces (each level of nested complements multiplies them again) and every candidate
+#: costs an LP, so an unbounded operation is a hang, not an answer
+MAX_PIECES = 20_000
 
 
 @dataclass(frozen=True)
@@ -61,33 +72,42 @@ class Region:
         return x if isinstance(x, Region) else Region(x.dim, (x,))
 
     # ----------------------------------------------------------------- set algebra
-    def union(self, other: Polytope | Region) -> Region:
+    def union(self, other: Polytope | Region, max_pieces: int = MAX_PIECES) -> Region:
         o = Region.lift(other)
         _check(self.dim, o.dim, "unite")
+        _cap(len(self.pieces) + len(o.pieces), max_pieces, "union", self, o)
         return Region(self.dim, self.pieces + o.pieces)
 
-    def intersect(self, other: Polytope | Region) -> Region:
+    def intersect(self, other: Polytope | Region, max_pieces: int = MAX_PIECES) -> Region:
         """Pairwise intersection of pieces (rows stacked, ours first); empty pieces dropped."""
         o = Region.lift(other)
         _check(self.dim, o.dim, "intersect")
+        _cap(len(self.pieces) * len(o.pieces), max_pieces, "intersection", self, o)
         out = [p.intersect(q) for p in self.pieces for q in o.pieces]
         return Region(self.dim, tuple(p for p in out if not p.is_empty()))
 
-    def difference(self, other: Polytope | Region, drop_flat: bool = True) -> Region:
+    def difference(
+        self, other: Polytope | Region, drop_flat: bool = True, max_pieces: int = MAX_PIECES
+    ) -> Region:
         """``self \\ other`` as disjoint pieces ``P ∧ q_1 … q_{j-1} ∧ ¬q_j`` (DESIGN.md §3).
 
         With ``drop_flat`` pieces without interior are dropped: the result is then the difference
-        up to a set of measure zero and always a subset of ``self``.
+        up to a set of measure zero and always a subset of ``self``. Raises
+        :class:`~spectrl.errors.RegionTooLargeError` before it would consider more than
+        ``max_pieces`` candidate pieces in all.
         """
         o = Region.lift(other)
         _check(self.dim, o.dim, "subtract")
         pieces = list(self.pieces)
+        work = 0
         for q in o.pieces:
+            work += len(pieces) * q.n_rows
+            _cap(work, max_pieces, "difference", self, o)
             pieces = [r for p in pieces for r in subtract(p, q, drop_flat)]
         return Region(self.dim, tuple(pieces))
 
-    def complement(self) -> Region:
-        return Region.universe(self.dim).difference(self, drop_flat=False)
+    def complement(self, max_pieces: int = MAX_PIECES) -> Region:
+        return Region.universe(self.dim).difference(self, False, max_pieces)
 
     def cut(self, a: Sequence[Number], b: Number, strict: bool = False) -> Region:
         return Region(self.dim, tuple(p.cut(a, b, strict) for p in self.pieces))
@@ -164,6 +184,15 @@ def subtract(p: Polytope, q: Polytope, drop_flat: bool = True) -> list[Polytope]
             continue
         out.append(piece)
     return out
+
+
+def _cap(n: int, most: int, op: str, a: Region, b: Region) -> None:
+    if n > most:
+        raise RegionTooLargeError(
+            f"the {op} of a region of {len(a.pieces)} pieces ({a.n_rows} rows) and one of "
+            f"{len(b.pieces)} pieces ({b.n_rows} rows) needs more than {most} candidate pieces; "
+            "simplify the regions (nested complements and differences multiply pieces)"
+        )
 
 
 def _check(d1: int, d2: int, op: str) -> None:
