@@ -1,0 +1,117 @@
+"""The trusted path under hostile input (issue #14): every file of ``tests/corpus`` gets its exit
+code and a one-line message naming the field, from both ``verify.checker`` and ``refine --verify``;
+and both run where z3, numpy and scipy are not installed."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from refine import cli
+from verify import checker
+
+ROOT = Path(__file__).resolve().parents[1]
+CORPUS = ROOT / "tests" / "corpus"
+EXAMPLE = ROOT / "examples" / "reach9" / "certified.json"
+EXPECTED = json.loads((CORPUS / "expected.json").read_text(encoding="utf-8"))
+TOOLS: dict[str, Callable[[str], int]] = {
+    "checker": lambda path: checker.main([path]),
+    "verify": lambda path: cli.main(["--verify", path]),
+}
+
+
+def _one_verdict(rc: int, code: int, needle: str, out: pytest.CaptureResult[str]) -> None:
+    text = out.out + out.err
+    assert rc == code, text
+    assert needle in text, text
+    assert text.count("\n") == 1 and len(text) < 400, text  # one line, never a thousand digits
+    if code:
+        assert "certified (" not in text  # never "certified" before a refusal
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED["exports"]))
+@pytest.mark.parametrize("tool", sorted(TOOLS))
+def test_export_corpus(name: str, tool: str, capsys: pytest.CaptureFixture[str]) -> None:
+    code, needle = EXPECTED["exports"][name][tool]
+    rc = TOOLS[tool](str(CORPUS / "exports" / name))
+    _one_verdict(rc, code, needle, capsys.readouterr())
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED["specs"]))
+def test_spec_corpus(name: str, capsys: pytest.CaptureFixture[str]) -> None:
+    code, needle = EXPECTED["specs"][name]["verify"]
+    rc = cli.main(["--verify", str(EXAMPLE), "--spec", str(CORPUS / "specs" / name)])
+    _one_verdict(rc, code, needle, capsys.readouterr())
+
+
+def test_the_corpus_is_what_the_script_writes(tmp_path: Path) -> None:
+    sys.path.insert(0, str(CORPUS))
+    try:
+        import make_corpus
+    finally:
+        sys.path.remove(str(CORPUS))
+    make_corpus.main(tmp_path)
+    for f in tmp_path.rglob("*"):
+        if f.is_file():
+            rel = f.relative_to(tmp_path)
+            assert f.read_bytes() == (CORPUS / rel).read_bytes(), f"{rel}: run make_corpus.py"
+
+
+def test_a_file_past_the_size_cap_is_refused_unread(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    doc = json.loads(EXAMPLE.read_text())
+    doc["meta"]["padding"] = " " * checker.MAX_BYTES
+    big = tmp_path / "big.json"
+    big.write_text(json.dumps(doc))
+    for tool in TOOLS.values():
+        _one_verdict(tool(str(big)), 2, "bytes", capsys.readouterr())
+
+
+BLOCKER = """
+import importlib.abc, sys
+
+class _Blocked(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("z3", "numpy", "scipy"):
+            raise ImportError(f"No module named {name!r} (blocked)", name=name)
+        return None
+
+sys.meta_path.insert(0, _Blocked())
+"""
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "needle"),
+    [
+        (["-m", "verify.checker", "examples/reach9/certified.json"], 0, "chain certified (14"),
+        (
+            ["-m", "refine", "--verify", "examples/reach9/certified.json"],
+            0,
+            "spec anchor NOT checked (compiling the specification needs numpy",
+        ),
+        (["-m", "verify.checker", "tests/corpus/exports/wrong_multiplier.json"], 1, "REFUTED"),
+        (["-m", "refine", "--verify", "tests/corpus/exports/row_nan.json"], 2, "rows[37][0]"),
+    ],
+)
+def test_the_checker_needs_only_the_standard_library(
+    tmp_path: Path, args: list[str], code: int, needle: str
+) -> None:
+    (tmp_path / "sitecustomize.py").write_text(BLOCKER)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT)])}
+    probe = subprocess.run(
+        [sys.executable, "-c", "import numpy"], env=env, capture_output=True, text=True, cwd=ROOT
+    )
+    assert probe.returncode != 0 and "blocked" in probe.stderr, "the blocker must work"
+    run = subprocess.run(
+        [sys.executable, *args], env=env, capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert run.returncode == code, run.stdout + run.stderr
+    assert needle in run.stdout + run.stderr
+    assert "Traceback" not in run.stderr
