@@ -57,7 +57,7 @@ MAX_CHARS, MAX_DIM, MAX_REGIONS, MAX_NESTING = 1 << 20, 64, 1000, 32
 #: formula tokens: the formula is parsed and compiled recursively, so its size is its depth
 MAX_TOKENS = 256
 #: candidate pieces per region operation; each costs an LP (nested complements explode)
-MAX_PIECES = 1000
+MAX_PIECES = 500
 
 # strings and comments, so that brackets inside them do not count as nesting
 _TOML_TEXT = re.compile(
