@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from spectrl.errors import AutoSpecError, DimensionMismatchError
 from spectrl.regions import Polytope, Region
 from spectrl.regions.io import RowTable, decode_pieces
-from tests import oracle
+from tests import independent, oracle
 from tests.strategies import obligations
 from verify import checker, decide_empty, decide_subset, subset_certificate, z3backend
 
@@ -165,6 +165,67 @@ def test_tampered_certificates_are_rejected(case: tuple[Region, Region, bool], d
         accepted = False
     if accepted:
         assert _independently_valid(bad), f"checker accepted an invalid change at {path}"
+    assert accepted == independent.valid(bad), f"checker and re-derivation differ at {path}"
+
+
+EXPORT = json.loads((Path(__file__).parents[1] / "examples/reach9/certified.json").read_text())
+
+
+def _places(doc: Any, path: tuple[Any, ...] = ()) -> list[tuple[tuple[Any, ...], Any]]:
+    """Every list and scalar of an export, with its path (not the free-form meta and info)."""
+    out: list[tuple[tuple[Any, ...], Any]] = []
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            if k not in ("meta", "info"):
+                out += _places(v, (*path, k))
+    elif isinstance(doc, list):
+        out.append((path, doc))
+        for i, v in enumerate(doc):
+            out += _places(v, (*path, i))
+    else:
+        out.append((path, doc))
+    return out
+
+
+NAMES = ["START", "GOAL", "START~GOAL", "", "A->B", "nope"]
+
+
+def _mutations(old: Any) -> list[Any]:
+    """Changes of one value that the audit tried: other numbers, other kinds, hostile texts."""
+    if isinstance(old, list):
+        return [[], old[1:], [*old, *old[-1:]], old[:-1]]
+    if isinstance(old, bool) or old is None:
+        return [*NAMES[:3], 0]
+    if isinstance(old, int):
+        return [old + 1, old - 1, 0, 10**30, True, str(old), 1.0 * old]
+    if old in ("<=", "<"):
+        return ["<" if old == "<=" else "<=", "≤", "=="]
+    if checker.NUMBER.fullmatch(old):
+        q = Fraction(old)
+        same = f"{q.numerator * 2}/{q.denominator * 2}"  # the same value, not in lowest terms
+        hostile = ["1e999999999", "nan", "inf", " 1", "9" * 300, float(q), int(q)]
+        return [str(q + 1), str(q - Fraction(1, 7)), str(-q), "0", same, *hostile]
+    return [n for n in NAMES if n != old] + [[old], None]
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_single_mutations_of_an_export_are_rejected_exactly_when_broken(data: Any) -> None:
+    """The audit's mutation test: the checker accepts a changed export if and only if an
+    independent re-derivation (tests/independent.py) says it still proves every step."""
+    path, old = data.draw(st.sampled_from(_places(EXPORT)))
+    new = data.draw(st.sampled_from(_mutations(old)))
+    bad = copy.deepcopy(EXPORT)
+    if path:
+        _set(bad, path, new)
+    else:
+        bad = new
+    try:
+        checker.check_export(bad)
+        accepted = True
+    except (checker.Refuted, checker.Malformed):
+        accepted = False
+    assert accepted == independent.valid(bad), f"{path}: {old!r} -> {new!r}"
 
 
 def test_unknown_is_never_a_pass(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -58,6 +58,10 @@ def _need(ok: bool, where: str, what: str, got: Any) -> None:
         raise Malformed(f"{where}: expected {what}, got {show(got)}")
 
 
+def _is(v: Any, want: Any) -> bool:
+    return type(v) is type(want) and v == want  # 2.0 and True are not the version 2 or 1
+
+
 def number(v: Any, where: str) -> Fraction:
     _need(isinstance(v, str) and NUMBER.fullmatch(v) is not None, where, 'a "n/d" string', v)
     n, _, d = v.partition("/")
@@ -101,9 +105,9 @@ class Chain:
     def __init__(self, doc: Any) -> None:
         keys = {"format", "version", "dim", "rows", "graphs", "steps"}
         top = _obj(doc, "the file", keys, frozenset({"meta"}))
-        _need(top["format"] == FORMAT, "format", repr(FORMAT), top["format"])
+        _need(_is(top["format"], FORMAT), "format", repr(FORMAT), top["format"])
         old = "(python -m verify.upgrade converts version 1)"
-        _need(top["version"] == VERSION, "version", f"{VERSION} {old}", top["version"])
+        _need(_is(top["version"], VERSION), "version", f"{VERSION} {old}", top["version"])
         self.dim = _int(top["dim"], "dim", MAX_DIM + 1, 1)
         rows = _list(top["rows"], "rows", MAX_ROWS)
         self.rows = [self._row(r, f"rows[{i}]") for i, r in enumerate(rows)]
@@ -142,7 +146,7 @@ class Chain:
 
     def _graph(self, doc: Any, where: str) -> dict[str, Any]:
         g = _obj(doc, where, {"format", "version", "dim", "source", "finals", "vertices", "edges"})
-        ok = (g["format"], g["version"], g["dim"]) == (GRAPH_FORMAT, 1, self.dim)
+        ok = all(map(_is, (g["format"], g["version"], g["dim"]), (GRAPH_FORMAT, 1, self.dim)))
         _need(ok, where, f"format {GRAPH_FORMAT!r}, version 1, dim {self.dim}", g["format"])
         verts = g["vertices"]
         ok = isinstance(verts, dict) and 0 < len(verts) <= MAX_VERTICES
