@@ -12,6 +12,8 @@ import pytest
 from refine.cli import main
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph
+from spectrl.specfile import loads_spec
+from tests import independent
 from verify.witness import verify_step
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -99,6 +101,12 @@ def _still_valid(doc: dict[str, Any]) -> bool:
     )
 
 
+def _anchored(doc: dict[str, Any]) -> bool:
+    """Does graphs[0] equal the compiled recorded spec? Decided without refine.anchor."""
+    first = AbstractGraph.from_json(doc["graphs"][0], doc["rows"])
+    return first == loads_spec(doc["meta"]["spec_toml"]).compile()
+
+
 def test_verify_rejects_every_single_change_that_breaks_the_proof(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -112,6 +120,7 @@ def test_verify_rejects_every_single_change_that_breaks_the_proof(
         f.write_text(json.dumps(bad))
         rc = main(["--verify", str(f)])
         assert rc in (0, 1, 2)
+        assert (rc == 0) == (independent.valid(bad) and _anchored(bad)), what
         if rc == 0:
             # accepted: must still be a valid refinement of the recorded spec (a hull row of the
             # refined region moved, say), decided here without the checker

@@ -265,3 +265,23 @@ def test_a_wrong_certificate_is_caught_before_the_step_is_accepted(
     monkeypatch.setattr(witness, "certify_subset", lambda P, Q: CertifyResult(bogus))
     rep = verify_step(g, g.replace(vertices=V), {v: v for v in V})
     assert not rep.ok and rep.failure is not None and "exact checker rejects" in rep.failure
+
+
+def test_vertex_names_with_arrows_are_names() -> None:
+    """Obligations are keyed by tuples: a name such as 'a->b' is never split (issue #14)."""
+    g = _base()
+    V = {("s->m" if v == "m" else v): r for v, r in g.vertices.items()}
+    E = {tuple("s->m" if x == "m" else x for x in e): r for e, r in g.edges.items()}
+    g = AbstractGraph(2, V, E, "s", {"g"})
+    V2 = dict(V)
+    V2["w->g"] = Region.box([6, 6], [7, 7])
+    E2 = dict(E)
+    E2[("s->m", "w->g")] = E[("s->m", "g")]
+    E2[("w->g", "g")] = E[("s->m", "g")]
+    del E2[("s->m", "g")]
+    h = {**{v: v for v in V}, "w->g": None}
+    rep = verify_step(g, g.replace(vertices=V2, edges=E2), h)
+    assert rep.ok, rep.failure
+    chain = CertifiedChain(g)
+    chain.add(g.replace(vertices=V2, edges=E2), h, rep)
+    assert checker.check_export(json.loads(json.dumps(chain.to_json()))) == len(rep.results)
