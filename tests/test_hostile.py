@@ -115,3 +115,15 @@ def test_the_checker_needs_only_the_standard_library(
     assert run.returncode == code, run.stdout + run.stderr
     assert needle in run.stdout + run.stderr
     assert "Traceback" not in run.stderr
+
+
+def test_runs_that_expand_past_the_cap_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    doc = json.loads(EXAMPLE.read_text())
+    n = len(doc["rows"])
+    doc["graphs"][0]["vertices"]["START"] = [[[0, n]] * (checker.MAX_REFS // n + 1)]
+    f = tmp_path / "runs.json"
+    f.write_text(json.dumps(doc))
+    for tool in TOOLS.values():
+        _one_verdict(tool(str(f)), 2, "row references in all", capsys.readouterr())

@@ -138,16 +138,18 @@ class Chain:
             for k, run in enumerate(_list(runs, f"{where}[{i}]", MAX_ROWS)):
                 w, n = f"{where}[{i}][{k}]", len(self.rows)
                 start = _int(_list(run, w, 2, 2)[0], w, n)
-                idx.extend(range(start, _int(run[1], w, n + 1, start + 1)))
-            self.refs += len(idx)  # runs are short to write but expand: cap what they cost
-            _need(self.refs <= MAX_REFS, where, f"at most {MAX_REFS} row references in all", v)
+                end = _int(run[1], w, n + 1, start + 1)
+                self.refs += end - start  # runs are short to write but expand: cap what they cost
+                _need(self.refs <= MAX_REFS, w, f"at most {MAX_REFS} row references in all", run)
+                idx.extend(range(start, end))
             out.append(idx)
         return out
 
     def _graph(self, doc: Any, where: str) -> dict[str, Any]:
         g = _obj(doc, where, {"format", "version", "dim", "source", "finals", "vertices", "edges"})
-        ok = all(map(_is, (g["format"], g["version"], g["dim"]), (GRAPH_FORMAT, 1, self.dim)))
-        _need(ok, where, f"format {GRAPH_FORMAT!r}, version 1, dim {self.dim}", g["format"])
+        got = (g["format"], g["version"], g["dim"])
+        ok = all(map(_is, got, (GRAPH_FORMAT, 1, self.dim)))
+        _need(ok, where, f"format {GRAPH_FORMAT!r}, version 1, dim {self.dim}", got)
         verts = g["vertices"]
         ok = isinstance(verts, dict) and 0 < len(verts) <= MAX_VERTICES
         _need(ok, f"{where}.vertices", f"an object of 1 to {MAX_VERTICES} vertices", verts)
