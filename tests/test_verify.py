@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from spectrl.errors import AutoSpecError, DimensionMismatchError
 from spectrl.regions import Polytope, Region
 from spectrl.regions.io import RowTable, decode_pieces
-from tests import oracle
+from tests import independent, oracle
 from tests.strategies import obligations
 from verify import checker, decide_empty, decide_subset, subset_certificate, z3backend
 
@@ -56,23 +56,33 @@ def test_certificates_pass_the_checker(case: tuple[Region, Region, bool]) -> Non
         return
     doc = json.loads(json.dumps(doc))
     if oracle.is_subset(P, Q):
-        checker.check_certificate(doc)
+        checker.check_export(doc)
     else:
         with pytest.raises(checker.Refuted):
-            checker.check_certificate(doc)
+            checker.check_export(doc)
 
 
 def _numbers(doc: Any, path: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
-    """Paths to every number in a certificate: rational strings and integer indices."""
+    """Paths to every number in a certificate: rational strings and integer indices (not the
+    format fields, not vertex names)."""
     out: list[tuple[Any, ...]] = []
     if isinstance(doc, dict):
         for k, v in doc.items():
-            if k not in ("format", "version"):
+            if k not in (
+                "format",
+                "version",
+                "dim",
+                "source",
+                "finals",
+                "witness",
+                "vertex",
+                "onto",
+            ):
                 out += _numbers(v, (*path, k))
     elif isinstance(doc, list):
         for i, v in enumerate(doc):
             out += _numbers(v, (*path, i))
-    elif (isinstance(doc, int) and not isinstance(doc, bool) and path[0] != "dim") or (
+    elif (isinstance(doc, int) and not isinstance(doc, bool)) or (
         isinstance(doc, str) and doc not in ("<=", "<")
     ):
         out.append(path)
@@ -97,13 +107,16 @@ def _independently_valid(doc: dict[str, Any]) -> bool:
     try:
         dim = doc["dim"]
         rows = RowTable.parse(doc["rows"], dim, "rows")
-        P = decode_pieces(doc["P"], rows, dim, "P")
-        Q = decode_pieces(doc["Q"], rows, dim, "Q")
+        Q = decode_pieces(doc["graphs"][0]["vertices"]["v"], rows, dim, "Q")
+        P = decode_pieces(doc["graphs"][1]["vertices"]["v"], rows, dim, "P")
     except AutoSpecError:
         return False
     if not oracle.is_subset(P, Q):
         return False
-    for piece, entry in zip(P.pieces, doc["proof"], strict=True):
+    proof = doc["steps"][0]["certificates"][0]["proof"]
+    if len(proof) != len(P.pieces):
+        return False
+    for piece, entry in zip(P.pieces, proof, strict=True):
         prow = piece.rows()
         if "empty" in entry:
             claims = [(entry["empty"], (tuple([Fraction(0)] * dim), Fraction(0), True))]
@@ -146,12 +159,73 @@ def test_tampered_certificates_are_rejected(case: tuple[Region, Region, bool], d
         q = Fraction(old)
         _set(bad, path, str(data.draw(st.sampled_from([q + 1, q - 1, -q - 1, q / 2 + 1]))))
     try:
-        checker.check_certificate(bad)
+        checker.check_export(bad)
         accepted = True
     except (checker.Refuted, checker.Malformed):
         accepted = False
     if accepted:
         assert _independently_valid(bad), f"checker accepted an invalid change at {path}"
+    assert accepted == independent.valid(bad), f"checker and re-derivation differ at {path}"
+
+
+EXPORT = json.loads((Path(__file__).parents[1] / "examples/reach9/certified.json").read_text())
+
+
+def _places(doc: Any, path: tuple[Any, ...] = ()) -> list[tuple[tuple[Any, ...], Any]]:
+    """Every list and scalar of an export, with its path (not the free-form meta and info)."""
+    out: list[tuple[tuple[Any, ...], Any]] = []
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            if k not in ("meta", "info"):
+                out += _places(v, (*path, k))
+    elif isinstance(doc, list):
+        out.append((path, doc))
+        for i, v in enumerate(doc):
+            out += _places(v, (*path, i))
+    else:
+        out.append((path, doc))
+    return out
+
+
+NAMES = ["START", "GOAL", "START~GOAL", "", "A->B", "nope"]
+
+
+def _mutations(old: Any) -> list[Any]:
+    """Changes of one value that the audit tried: other numbers, other kinds, hostile texts."""
+    if isinstance(old, list):
+        return [[], old[1:], [*old, *old[-1:]], old[:-1]]
+    if isinstance(old, bool) or old is None:
+        return [*NAMES[:3], 0]
+    if isinstance(old, int):
+        return [old + 1, old - 1, 0, 10**30, True, str(old), 1.0 * old]
+    if old in ("<=", "<"):
+        return ["<" if old == "<=" else "<=", "≤", "=="]
+    if checker.NUMBER.fullmatch(old):
+        q = Fraction(old)
+        same = f"{q.numerator * 2}/{q.denominator * 2}"  # the same value, not in lowest terms
+        hostile = ["1e999999999", "nan", "inf", " 1", "9" * 300, float(q), int(q)]
+        return [str(q + 1), str(q - Fraction(1, 7)), str(-q), "0", same, *hostile]
+    return [n for n in NAMES if n != old] + [[old], None]
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_single_mutations_of_an_export_are_rejected_exactly_when_broken(data: Any) -> None:
+    """The audit's mutation test: the checker accepts a changed export if and only if an
+    independent re-derivation (tests/independent.py) says it still proves every step."""
+    path, old = data.draw(st.sampled_from(_places(EXPORT)))
+    new = data.draw(st.sampled_from(_mutations(old)))
+    bad = copy.deepcopy(EXPORT)
+    if path:
+        _set(bad, path, new)
+    else:
+        bad = new
+    try:
+        checker.check_export(bad)
+        accepted = True
+    except (checker.Refuted, checker.Malformed):
+        accepted = False
+    assert accepted == independent.valid(bad), f"{path}: {old!r} -> {new!r}"
 
 
 def test_unknown_is_never_a_pass(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -178,8 +252,8 @@ def test_emptiness_and_strict_rows() -> None:
     r = decide_empty(touching)
     assert r.verdict == "not_subset" and r.witness is not None and r.witness[0] == 1
     doc = subset_certificate(open_left.intersect(closed_right), Region.empty(2))
-    assert doc is not None and "empty" in doc["proof"][0]
-    checker.check_certificate(doc)
+    assert doc is not None and "empty" in doc["steps"][0]["certificates"][0]["proof"][0]
+    checker.check_export(doc)
 
 
 def test_dimension_mismatch_is_an_autospec_error() -> None:
@@ -202,7 +276,7 @@ def test_checker_exit_codes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert checker.main([_write(tmp_path, doc)]) == 0
     assert subset_certificate(Q, P) is None  # Q ⊄ P: no certificate is made up
     doc2 = copy.deepcopy(doc)
-    doc2["proof"][0]["rows"][0] = {"lambda": [[0, "2"]]}
+    doc2["steps"][0]["certificates"][0]["proof"][0]["rows"][0] = {"lambda": [[0, "2"]]}
     assert checker.main([_write(tmp_path, doc2)]) == 1
     assert checker.main([_write(tmp_path, {"format": "nope"})]) == 2
     (tmp_path / "cert.json").write_text("{not json")
