@@ -9,16 +9,21 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from refine.learn import LearnConfig, get_config
-from refine.loop import RefineConfig
-from refine.procedures import Params
-from spectrl.errors import AutoSpecError
+if TYPE_CHECKING:  # the CLI builds its options from this module: --verify runs without numpy
+    from refine.learn import LearnConfig
+    from refine.loop import RefineConfig
 
 LEARNERS = ("dirl", "lsts")
 PPO_CONFIGS = ("fast", "paper")
 SHAPINGS = ("center", "region")
+
+
+def _error(message: str) -> Exception:
+    from spectrl.errors import AutoSpecError
+
+    return AutoSpecError(message)
 
 
 def _opt(default: Any, help: str) -> Any:
@@ -45,19 +50,23 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         if self.learner not in LEARNERS:
-            raise AutoSpecError(f"unknown learner {self.learner!r}; known: {list(LEARNERS)}")
+            raise _error(f"unknown learner {self.learner!r}; known: {list(LEARNERS)}")
         if self.shaping not in SHAPINGS:
-            raise AutoSpecError(f"unknown shaping {self.shaping!r}; known: {list(SHAPINGS)}")
+            raise _error(f"unknown shaping {self.shaping!r}; known: {list(SHAPINGS)}")
         for key in ("timesteps", "n_eval", "threads"):
             if getattr(self, key) < 1:
-                raise AutoSpecError(f"{key} must be >= 1, got {getattr(self, key)}")
+                raise _error(f"{key} must be >= 1, got {getattr(self, key)}")
         for key in ("patience", "avoid_k", "max_refinements"):
             if getattr(self, key) < 0:
-                raise AutoSpecError(f"{key} must be >= 0, got {getattr(self, key)}")
-        get_config(self.ppo)
-        self.refine_config()
+                raise _error(f"{key} must be >= 0, got {getattr(self, key)}")
+        if self.ppo not in PPO_CONFIGS:
+            raise _error(f"unknown PPO configuration {self.ppo!r}; known: {PPO_CONFIGS}")
+        if not 0.0 < self.threshold <= 1.0:
+            raise _error(f"threshold must be in (0, 1], got {self.threshold}")
 
     def learn_config(self, *, log_dir: str | None = None, progress: bool = False) -> LearnConfig:
+        from refine.learn import LearnConfig, get_config
+
         ppo: Any = self.ppo
         if self.threads != 1:
             ppo = dataclasses.replace(get_config(self.ppo), torch_threads=self.threads)
@@ -76,6 +85,9 @@ class RunConfig:
         )
 
     def refine_config(self) -> RefineConfig:
+        from refine.loop import RefineConfig
+        from refine.procedures import Params
+
         return RefineConfig(
             threshold=self.threshold,
             params=Params(avoid_k=self.avoid_k, margin=self.margin),
@@ -91,15 +103,15 @@ class RunConfig:
     @classmethod
     def from_json(cls, doc: Any, where: str = "run options") -> RunConfig:
         if not isinstance(doc, dict):
-            raise AutoSpecError(f"{where}: expected a table of options, got {type(doc).__name__}")
+            raise _error(f"{where}: expected a table of options, got {type(doc).__name__}")
         known = {f.name: f for f in dataclasses.fields(cls)}
         unknown = sorted(set(doc) - set(known))
         if unknown:
-            raise AutoSpecError(f"{where}: unknown options {unknown}; known: {sorted(known)}")
+            raise _error(f"{where}: unknown options {unknown}; known: {sorted(known)}")
         for k, v in doc.items():
             want = type(known[k].default)
             if not _is_a(v, want):
-                raise AutoSpecError(f"{where}: {k} must be a {want.__name__}, got {v!r}")
+                raise _error(f"{where}: {k} must be a {want.__name__}, got {v!r}")
         return cls(**doc)
 
 

@@ -334,6 +334,25 @@ class _Atoms(FormulaWalker[list[Atom]]):
         return [*left, *right]
 
 
+class _Targets(FormulaWalker[list[Predicate]]):
+    def walk_achieve(self, f: Achieve) -> list[Predicate]:
+        return [f.pred]
+
+    def walk_ensuring(self, f: Ensuring, body: list[Predicate]) -> list[Predicate]:
+        return body
+
+    def walk_seq(self, f: Seq, first: list[Predicate], second: list[Predicate]) -> list[Predicate]:
+        return [*first, *second]
+
+    def walk_or(self, f: Or, left: list[Predicate], right: list[Predicate]) -> list[Predicate]:
+        return [*left, *right]
+
+
+def achieve_targets(f: Formula) -> list[Predicate]:
+    """The predicate of every ``achieve`` in ``f``, left to right."""
+    return _Targets().walk(f)
+
+
 def formula_atoms(f: Formula) -> Iterator[Atom]:
     """The atoms of ``f``, left to right (with repetitions)."""
     yield from _Atoms().walk(f)

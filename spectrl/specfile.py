@@ -42,7 +42,7 @@ from typing import Any
 from spectrl.atomic import atomic_write_text
 from spectrl.compile import compile_formula
 from spectrl.errors import AutoSpecError, SpecError
-from spectrl.formula import NAME_RE, Achieve, Ensuring, Formula, Seq, check_name, format_formula
+from spectrl.formula import NAME_RE, Formula, achieve_targets, check_name, format_formula
 from spectrl.graph import AbstractGraph
 from spectrl.parser import FormulaSyntaxError, parse_formula, tokenize
 from spectrl.regions import Polytope, Region
@@ -175,18 +175,7 @@ class _Loader:
         return self.loc.key(key)
 
     def spec(self) -> Spec:
-        if len(self.text) > MAX_CHARS:
-            raise self.fail(f"a spec file has at most {MAX_CHARS} characters")
-        if _nesting(self.text) > MAX_NESTING:
-            raise self.fail(f"arrays and tables nest more than {MAX_NESTING} deep")
-        try:
-            doc = tomllib.loads(self.text, parse_float=_parse_float)
-        except tomllib.TOMLDecodeError as exc:
-            raise SpecError(f"{self.file}: not valid TOML: {exc}") from exc
-        except ValueError as exc:  # int() refuses integers of more than 4300 digits
-            raise SpecError(f"{self.file}: not valid TOML: an integer has too many digits") from exc
-        except RecursionError as exc:  # a backstop for the nesting cap above
-            raise SpecError(f"{self.file}: not valid TOML: nested too deeply") from exc
+        doc = self.toml()
         for k in doc:
             if k not in TOP_KEYS:
                 raise self.fail(
@@ -195,22 +184,7 @@ class _Loader:
         name = self.string(doc, "name", required=True)
         env = self.string(doc, "env")
         description = self.string(doc, "description")
-        dim = doc.get("dim")
-        if not isinstance(dim, int) or isinstance(dim, bool) or not 1 <= dim <= MAX_DIM:
-            raise self.fail(
-                f"'dim' must be a positive integer (at most {MAX_DIM}), "
-                f"got {show_number(repr(dim))}",
-                self.at_key("dim"),
-            )
-        coords = doc.get("coords")
-        if coords is not None:
-            ok = isinstance(coords, list) and all(isinstance(c, str) and c for c in coords)
-            if not ok or len(coords) != dim or len(set(coords)) != dim:
-                raise self.fail(
-                    f"'coords' must be {dim} distinct non-empty names (dim = {dim}), "
-                    f"got {coords!r}",
-                    self.at_key("coords"),
-                )
+        dim, coords = self.shape(doc)
         regions = doc.get("regions")
         if not isinstance(regions, dict) or not 0 < len(regions) <= MAX_REGIONS:
             raise self.fail(f"expected a [regions] table with 1 to {MAX_REGIONS} regions")
@@ -233,7 +207,56 @@ class _Loader:
                 )
             self.bounded(initial, "the initial region")
         ftext = self.string(doc, "formula", required=True)
-        assert ftext is not None
+        assert ftext is not None and name is not None
+        formula = self.formula(ftext)
+        return Spec(
+            name=name,
+            dim=dim,
+            regions=dict(self.resolved),
+            formula=formula,
+            env=env,
+            coords=coords,
+            initial=initial,
+            description=description,
+            definitions={k: self.normal(v) for k, v in regions.items()},
+        )
+
+    def toml(self) -> dict[str, Any]:
+        """The parsed file, its size and nesting checked before tomllib sees it."""
+        if len(self.text) > MAX_CHARS:
+            raise self.fail(f"a spec file has at most {MAX_CHARS} characters")
+        if _nesting(self.text) > MAX_NESTING:
+            raise self.fail(f"arrays and tables nest more than {MAX_NESTING} deep")
+        try:
+            return tomllib.loads(self.text, parse_float=_parse_float)
+        except tomllib.TOMLDecodeError as exc:
+            raise SpecError(f"{self.file}: not valid TOML: {exc}") from exc
+        except ValueError as exc:  # int() refuses integers of more than 4300 digits
+            raise SpecError(f"{self.file}: not valid TOML: an integer has too many digits") from exc
+        except RecursionError as exc:  # a backstop for the nesting cap above
+            raise SpecError(f"{self.file}: not valid TOML: nested too deeply") from exc
+
+    def shape(self, doc: dict[str, Any]) -> tuple[int, tuple[str, ...] | None]:
+        """``dim`` and ``coords``."""
+        dim = doc.get("dim")
+        if not isinstance(dim, int) or isinstance(dim, bool) or not 1 <= dim <= MAX_DIM:
+            raise self.fail(
+                f"'dim' must be a positive integer (at most {MAX_DIM}), "
+                f"got {show_number(repr(dim))}",
+                self.at_key("dim"),
+            )
+        coords = doc.get("coords")
+        if coords is not None:
+            ok = isinstance(coords, list) and all(isinstance(c, str) and c for c in coords)
+            if not ok or len(coords) != dim or len(set(coords)) != dim:
+                raise self.fail(
+                    f"'coords' must be {dim} distinct non-empty names (dim = {dim}), "
+                    f"got {coords!r}",
+                    self.at_key("coords"),
+                )
+        return dim, tuple(coords) if coords is not None else None
+
+    def formula(self, ftext: str) -> Formula:
         try:
             n_tokens = len(tokenize(ftext))
         except FormulaSyntaxError as exc:
@@ -253,18 +276,7 @@ class _Loader:
         except SpecError as exc:
             raise self.fail(f"in the formula: {exc}", self.at_key("formula")) from exc
         self.check_targets(formula)
-        assert name is not None
-        return Spec(
-            name=name,
-            dim=dim,
-            regions=dict(self.resolved),
-            formula=formula,
-            env=env,
-            coords=tuple(coords) if coords is not None else None,
-            initial=initial,
-            description=description,
-            definitions={k: self.normal(v) for k, v in regions.items()},
-        )
+        return formula
 
     def string(self, doc: dict[str, Any], key: str, required: bool = False) -> str | None:
         v = doc.get(key)
@@ -397,27 +409,18 @@ class _Loader:
             )
 
     def check_targets(self, f: Formula) -> None:
-        stack = [f]
-        while stack:
-            g = stack.pop()
-            if isinstance(g, Achieve):
-                reg = g.pred.denotation
-                if reg.is_empty():
-                    raise self.fail(
-                        "in the formula: the target of 'achieve' is empty", self.at_key("formula")
-                    )
-                if not all(p.is_bounded() for p in reg.pieces):
-                    raise self.fail(
-                        "in the formula: the target of 'achieve' is unbounded; intersect it with "
-                        "a box around the workspace",
-                        self.at_key("formula"),
-                    )
-            elif isinstance(g, Ensuring):
-                stack.append(g.body)
-            elif isinstance(g, Seq):
-                stack.extend((g.first, g.second))
-            else:
-                stack.extend((g.left, g.right))
+        for pred in achieve_targets(f):
+            reg = pred.denotation
+            if reg.is_empty():
+                raise self.fail(
+                    "in the formula: the target of 'achieve' is empty", self.at_key("formula")
+                )
+            if not all(p.is_bounded() for p in reg.pieces):
+                raise self.fail(
+                    "in the formula: the target of 'achieve' is unbounded; intersect it with "
+                    "a box around the workspace",
+                    self.at_key("formula"),
+                )
 
     def normal(self, d: Any) -> Any:
         """The definition with every number exact (``Fraction``), as written back."""

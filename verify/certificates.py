@@ -5,7 +5,7 @@ and proves every row ``q·x <= d`` of ``Q_k`` from the rows of the piece with Fa
 ``λ >= 0``, ``λᵀA = q``, ``λᵀb <= d``. When ``Q_k``'s row is literally one of the piece's rows
 (regions built by stacking rows) the multipliers are a unit vector, written as a row map. Other
 multipliers come from the LP dual and are made exact by solving ``A_Sᵀ y = q`` in ``Fraction`` on
-the LP's support rows (DESIGN.md §6: rounding the float duals fails almost always).
+the LP's support rows (docs/DESIGN.md §6: rounding the float duals fails almost always).
 
 There is one file format for the checker: a stand-alone certificate for ``P ⊆ Q``
 (:func:`subset_certificate`) is a one-step chain from a vertex labelled ``Q`` to one labelled ``P``.

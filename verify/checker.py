@@ -1,9 +1,9 @@
 """The exact checker of certified refinement chains. Standard library only: it is the part to trust.
 
-A chain ``G_0 ⇝ G_1 ⇝ … ⇝ G_k`` is certified when, in every step, each obligation derived *here*
-from the two graphs and the witness (DESIGN.md §5) has a certificate that checks in ``Fraction``
-arithmetic (§6). Whether ``G_0`` is the compiled specification needs the spec compiler: this file
-does not check it and says so (``python -m refine --verify`` checks it).
+A chain ``G_0 ⇝ G_1 ⇝ … ⇝ G_k`` is certified when, in every step, each obligation derived
+*here* from the two graphs and the witness (docs/DESIGN.md §5) has a certificate that checks in
+``Fraction`` arithmetic (§6). Whether ``G_0`` is the compiled specification needs the spec
+compiler: this file does not check it and says so (``python -m refine --verify`` checks it).
 
 The whole file is validated before any step is checked, used or not, against one grammar (numbers
 are ``"n"`` or ``"n/d"`` strings, as the exporter writes them) and under caps that bound the work a
@@ -248,7 +248,7 @@ def check_subset(
 
 def derive(G: dict[str, Any], Gr: dict[str, Any], h: dict[str, Any]) -> tuple[list[str], list[Key]]:
     """Structural violations and subset obligations of the step ``G ⇝ G_r`` under the witness
-    ``h`` (DESIGN.md §5). Graphs are ``{"V": vertices, "E": edges, "source", "finals"}``."""
+    ``h`` (docs/DESIGN.md §5). Graphs are ``{"V": vertices, "E": edges, "source", "finals"}``."""
     V, E, Vr, Er = G["V"], G["E"], list(Gr["V"]), list(Gr["E"])
     if set(h) != set(Vr):
         diff = sorted(set(h) ^ set(Vr))[:3]

@@ -1,7 +1,7 @@
 """Refinement witnesses: derive a step's obligations from ``(G, G_r, h)`` and discharge them.
 
 A witness ``h`` maps each vertex of ``G_r`` to a vertex of ``G`` or to ``None`` (a fresh waypoint).
-If the obligations of DESIGN.md §5 hold, every trajectory satisfying ``G_r`` satisfies ``G``
+If the obligations of docs/DESIGN.md §5 hold, every trajectory satisfying ``G_r`` satisfies ``G``
 (``proofs/Refinement.v``, ``refine_sound``). The obligations are always re-derived here from the
 graphs and the map (by the same small function the stand-alone checker uses); nothing takes a
 list of obligations from the caller.

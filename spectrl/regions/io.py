@@ -3,7 +3,7 @@
 A row is ``[a_1, ..., a_n, op, b]`` with every number an exact rational string (``"3/8"``) and
 ``op`` one of ``"<="`` and ``"<"``. A piece is a list of half-open index runs ``[start, end)`` into
 the table, so regions built by stacking rows (a refined region, the pieces of a difference) refer to
-shared rows instead of repeating them (DESIGN.md §6). Several regions may share one table.
+shared rows instead of repeating them (docs/DESIGN.md §6). Several regions may share one table.
 """
 
 from __future__ import annotations

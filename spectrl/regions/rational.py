@@ -1,6 +1,6 @@
 """Short exact rationals: the number type of every region coefficient.
 
-z3 decides subset relations fast only when numerators and denominators are small (DESIGN.md §3:
+z3 decides subset relations fast only when numerators and denominators are small (docs/DESIGN.md §3:
 ~1,000x slower with ``Fraction(float)`` values), so every coefficient is quantised when a region
 is made and must satisfy ``|numerator|, denominator < 2**31``.
 """

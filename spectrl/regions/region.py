@@ -89,7 +89,7 @@ class Region:
     def difference(
         self, other: Polytope | Region, drop_flat: bool = True, max_pieces: int = MAX_PIECES
     ) -> Region:
-        """``self \\ other`` as disjoint pieces ``P ∧ q_1 … q_{j-1} ∧ ¬q_j`` (DESIGN.md §3).
+        """``self \\ other`` as disjoint pieces ``P ∧ q_1 … q_{j-1} ∧ ¬q_j`` (docs/DESIGN.md §3).
 
         With ``drop_flat`` pieces without interior are dropped: the result is then the difference
         up to a set of measure zero and always a subset of ``self``. Raises
