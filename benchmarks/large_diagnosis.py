@@ -135,8 +135,9 @@ class Geo:
             cols.append(b[allowed])
             w.append(np.full(int(allowed.sum()), h * math.hypot(di, dj)))
         n = gx * gy
-        self.G = csr_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
-                            shape=(n, n))
+        self.G = csr_matrix(
+            (np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+        )
         self.GT = self.G.T.tocsr()
 
     def cells(self, pts: Any) -> Any:
@@ -246,33 +247,35 @@ class EdgeTruth:
         g = self.geo_to_target(starts)
         ok = np.isfinite(g)
         (slo, shi), (tlo, thi) = self.src_boxes[0], self.tgt_boxes[0]
-        sc_ = (np.add(slo, shi) / 2)
-        tc_ = (np.add(tlo, thi) / 2)
+        sc_ = np.add(slo, shi) / 2
+        tc_ = np.add(tlo, thi) / 2
         gap = np.maximum(np.maximum(np.subtract(tlo, starts), np.subtract(starts, thi)), 0)
         eu = np.hypot(gap[:, 0], gap[:, 1])
         return {
             "source_rooms": [list(r) for r in self.src_rooms],
             "target_rooms": [list(r) for r in self.tgt_rooms],
-            "room_dist_per_source_room": {f"{r[0]},{r[1]}": self.dT.get(r)
-                                          for r in self.src_rooms},
-            "room_dist_min": min((self.dT[r] for r in self.src_rooms if r in self.dT),
-                                 default=None),
+            "room_dist_per_source_room": {f"{r[0]},{r[1]}": self.dT.get(r) for r in self.src_rooms},
+            "room_dist_min": min(
+                (self.dT[r] for r in self.src_rooms if r in self.dT), default=None
+            ),
             "euclid_center_to_center": r3(float(np.hypot(*(tc_ - sc_)))),
             "euclid_start_to_region": quantiles(eu),
             "reachable_fraction": r3(ok.mean()),
             "geodesic_start_to_region": quantiles(g[ok]) if ok.any() else None,
             "detour_ratio_median": r3(float(np.median(g[ok] / np.maximum(eu[ok], 1e-9))))
-            if ok.any() else None,
+            if ok.any()
+            else None,
         }
 
 
 # ----------------------------------------------------------------------------- analysis
-def analyse(ro: Any, own: Any, region_task: Any, truth: EdgeTruth, full: bool,
-            cell: float = 1.0) -> dict[str, Any]:
+def analyse(
+    ro: Any, own: Any, region_task: Any, truth: EdgeTruth, full: bool, cell: float = 1.0
+) -> dict[str, Any]:
     """Outcome statistics of one evaluation (``own``: the trained task, whose ``distance`` is
     the shaping distance; ``region_task``: same edge with region shaping, for the signed
     distance)."""
-    from spectrl.learn import wilson_interval
+    from refine.learn import wilson_interval
 
     n, k = ro.n, ro.successes
     fail = ~np.asarray(ro.success, bool)
@@ -282,14 +285,20 @@ def analyse(ro: Any, own: Any, region_task: Any, truth: EdgeTruth, full: bool,
     steps = np.array([len(t) - 1 for t in trajs])
     blocked = np.array([int(np.all(t[1:] == t[:-1], axis=1).sum()) for t in trajs])
     out: dict[str, Any] = {
-        "n": n, "successes": k, "p_hat": r3(k / n), "ci95": [r3(lo), r3(hi)],
-        "failures": int(fail.sum()), "timeouts": int((fail & ~left).sum()),
+        "n": n,
+        "successes": k,
+        "p_hat": r3(k / n),
+        "ci95": [r3(lo), r3(hi)],
+        "failures": int(fail.sum()),
+        "timeouts": int((fail & ~left).sum()),
         "left_safe": int(left.sum()),
         "reach_steps": quantiles(np.asarray(ro.reach_index)[~fail]) if k else None,
         "blocked_fraction_failing": r3(blocked[fail].sum() / max(steps[fail].sum(), 1))
-        if fail.any() else None,
+        if fail.any()
+        else None,
         "blocked_fraction_successful": r3(blocked[~fail].sum() / max(steps[~fail].sum(), 1))
-        if k else None,
+        if k
+        else None,
     }
     if not fail.any():
         return out
@@ -316,8 +325,9 @@ def analyse(ro: Any, own: Any, region_task: Any, truth: EdgeTruth, full: bool,
     start_rooms = truth.geo.room_cell(starts)
     close_rooms = truth.geo.room_cell(cpts_a)
     best_geo = np.array([float(np.min(truth.geo_to_target(trajs[i]))) for i in idx])
-    on_route = np.array([truth.on_route(cr, sr)
-                         for cr, sr in zip(close_rooms, start_rooms, strict=True)])
+    on_route = np.array(
+        [truth.on_route(cr, sr) for cr, sr in zip(close_rooms, start_rooms, strict=True)]
+    )
     r_start = np.array([truth.room_to_target(r) for r in start_rooms])
     r_close = np.array([truth.room_to_target(r) for r in close_rooms])
     rooms_hist: dict[str, int] = {}
@@ -329,7 +339,7 @@ def analyse(ro: Any, own: Any, region_task: Any, truth: EdgeTruth, full: bool,
     ratio_best = best_geo[m] / np.maximum(g_start[m], 1e-9)
     visited_rooms = set()
     for i in idx:
-        visited_rooms.update(truth.geo.room_cell(trajs[i][:: 5]))
+        visited_rooms.update(truth.geo.room_cell(trajs[i][::5]))
     out["failing_from_unreachable_start"] = int((~reach_ok).sum())
     out["closest"] = {
         "rooms": dict(sorted(rooms_hist.items(), key=lambda kv: -kv[1])),
@@ -342,12 +352,14 @@ def analyse(ro: Any, own: Any, region_task: Any, truth: EdgeTruth, full: bool,
         "geodesic_ratio_closest": quantiles(ratio_close),
         "geodesic_ratio_best_visited": quantiles(ratio_best),
         "closest_is_not_best_visited": r3(float((g_close[m] > best_geo[m] + 2.0).mean()))
-        if m.any() else None,
+        if m.any()
+        else None,
         "unreachable_closest": int((~np.isfinite(g_close[m])).sum()),
     }
     out["visited_rooms_failing"] = len(visited_rooms)
-    out["waypoints"] = waypoint_candidates(trajs, idx, own, truth, cpts_a, np.array(own_min),
-                                           starts, g_start, cell)
+    out["waypoints"] = waypoint_candidates(
+        trajs, idx, own, truth, cpts_a, np.array(own_min), starts, g_start, cell
+    )
     # for the plots: closest points (with geodesics) and a few failing trajectories
     out["plot"] = {
         "closest_points": np.round(cpts_a, 2).tolist(),
@@ -358,8 +370,17 @@ def analyse(ro: Any, own: Any, region_task: Any, truth: EdgeTruth, full: bool,
     return out
 
 
-def waypoint_candidates(trajs: Any, idx: Any, own: Any, truth: EdgeTruth, cpts: Any,
-                        own_min: Any, starts: Any, g_start: Any, cell: float) -> dict[str, Any]:
+def waypoint_candidates(
+    trajs: Any,
+    idx: Any,
+    own: Any,
+    truth: EdgeTruth,
+    cpts: Any,
+    own_min: Any,
+    starts: Any,
+    g_start: Any,
+    cell: float,
+) -> dict[str, Any]:
     """Score waypoint choices computed from the failing runs (method-side information only:
     trajectories and the edge's own distance) by ground-truth geodesic progress."""
     m = np.isfinite(g_start)
@@ -394,9 +415,11 @@ def waypoint_candidates(trajs: Any, idx: Any, own: Any, truth: EdgeTruth, cpts: 
             "geodesic_to_target_median": r3(med),
             "progress_median": r3(1.0 - med / g0),
             "on_shortest_room_route": r3(float(np.mean([truth.on_route(r) for r in rooms]))),
-            "detour_via_median": r3(float(np.median((gS + gT)[fin & np.isfinite(gS)]
-                                                    / max(g0_med, 1e-9))))
-            if (fin & np.isfinite(gS)).any() else None,
+            "detour_via_median": r3(
+                float(np.median((gS + gT)[fin & np.isfinite(gS)] / max(g0_med, 1e-9)))
+            )
+            if (fin & np.isfinite(gS)).any()
+            else None,
         }
 
     out: dict[str, Any] = {"median_start_geodesic": r3(g0)}
@@ -448,24 +471,41 @@ class EdgeRunner:
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
 
-    def variant(self, ctx: dict[str, Any], edge: tuple[str, str], shaping: str, horizon: int,
-                budgets: list[int], det_final: bool) -> dict[str, Any]:
+    def variant(
+        self,
+        ctx: dict[str, Any],
+        edge: tuple[str, str],
+        shaping: str,
+        horizon: int,
+        budgets: list[int],
+        det_final: bool,
+    ) -> dict[str, Any]:
         """Train one edge once with checkpoints and evaluate (sampled actions) after each
         budget; the last budget gets the full failure analysis and, with ``det_final``, a
         deterministic evaluation too."""
-        from spectrl.learn import EdgeTask, LearnConfig, Session, run_edge
+        from refine.learn import EdgeTask, LearnConfig, Session, run_edge
 
         a = self.args
         g, fac = ctx["graph"], ctx["factory"]
-        cfg = LearnConfig(ppo=a.ppo, edge_timesteps=max(budgets), n_eval=a.n_eval,
-                          n_check=1, stop_at=None, patience=None, give_up=None,
-                          shaping=shaping, deterministic=False, edge_horizon=horizon,
-                          seed=a.seed)
+        cfg = LearnConfig(
+            ppo=a.ppo,
+            edge_timesteps=max(budgets),
+            n_eval=a.n_eval,
+            n_check=1,
+            stop_at=None,
+            patience=None,
+            give_up=None,
+            shaping=shaping,
+            deterministic=False,
+            edge_horizon=horizon,
+            seed=a.seed,
+        )
         s = Session("diag", g, fac, cfg)
         s.set_starts(edge[0], ctx["pool"])
         task = s.task(edge)
         region_task = EdgeTask.from_graph(g, edge, fac.bounds, shaping="region")
-        pol = s.new_policy(edge)
+        trainer = s.trainer(edge)
+        pol = trainer.policy
         starts = ctx["eval_starts"]
         rows: list[dict[str, Any]] = []
         t_train = t_eval = 0.0
@@ -477,27 +517,57 @@ class EdgeRunner:
             t_train += time.perf_counter() - t0
             t0 = time.perf_counter()
             last = b == budgets[-1]
-            for det in ([False, True] if last and det_final else [False]):
-                ro = run_edge(fac, pol, edge, task.target, task.safe, task.target_point, starts,
-                              horizon, ctx["eval_seed"], det)
+            for det in [False, True] if last and det_final else [False]:
+                ro = run_edge(
+                    fac,
+                    pol,
+                    edge,
+                    task.target,
+                    task.safe,
+                    task.target_point,
+                    starts,
+                    horizon,
+                    ctx["eval_seed"],
+                    det,
+                )
                 row = analyse(ro, task, region_task, ctx["truth"], full=last and not det)
-                row.update({"budget": b, "timesteps": int(pol.model.num_timesteps),
-                            "deterministic": det,
-                            "train_hits": int(s.train_hits.get(edge, 0))})
+                row.update(
+                    {
+                        "budget": b,
+                        "timesteps": int(pol.model.num_timesteps),
+                        "deterministic": det,
+                        "train_hits": int(trainer.train_hits),
+                    }
+                )
                 rows.append(row)
             t_eval += time.perf_counter() - t0
-        return {"shaping": shaping, "horizon": horizon, "evals": rows,
-                "train_seconds": round(t_train, 2), "eval_seconds": round(t_eval, 2),
-                "target_point": [float(v) for v in task.target_point]}
+        return {
+            "shaping": shaping,
+            "horizon": horizon,
+            "evals": rows,
+            "train_seconds": round(t_train, 2),
+            "eval_seconds": round(t_eval, 2),
+            "target_point": [float(v) for v in task.target_point],
+        }
 
 
 def settings(args: argparse.Namespace) -> dict[str, Any]:
-    return {"ppo": args.ppo, "budgets": args.budgets, "region_budgets": args.region_budgets,
-            "region_extend": args.region_extend,
-            "short_horizon": args.short_horizon, "short_budget": args.short_budget,
-            "n_eval": args.n_eval, "seed": args.seed, "weak": args.weak, "strong": args.strong,
-            "layouts": args.layouts, "edges": args.edges, "add_variants": args.add_variants,
-            "no_det": args.no_det}
+    return {
+        "ppo": args.ppo,
+        "budgets": args.budgets,
+        "region_budgets": args.region_budgets,
+        "region_extend": args.region_extend,
+        "short_horizon": args.short_horizon,
+        "short_budget": args.short_budget,
+        "n_eval": args.n_eval,
+        "seed": args.seed,
+        "weak": args.weak,
+        "strong": args.strong,
+        "layouts": args.layouts,
+        "edges": args.edges,
+        "add_variants": args.add_variants,
+        "no_det": args.no_det,
+    }
 
 
 def main() -> None:
@@ -506,55 +576,92 @@ def main() -> None:
     ap.add_argument("--plots-only", action="store_true")
     ap.add_argument("--ppo", default="fast")
     ap.add_argument("--budgets", type=int, nargs="+", default=[40_000, 80_000, 120_000, 200_000])
-    ap.add_argument("--region-budgets", type=int, nargs="+", default=[40_000, 80_000],
-                    help="region shaping: evaluated after each of these budgets")
-    ap.add_argument("--region-extend", type=int, default=0,
-                    help="continue region shaping to this budget when the centre-shaped edge "
-                         "is (nearly) blocking at its last budget (0: never)")
+    ap.add_argument(
+        "--region-budgets",
+        type=int,
+        nargs="+",
+        default=[40_000, 80_000],
+        help="region shaping: evaluated after each of these budgets",
+    )
+    ap.add_argument(
+        "--region-extend",
+        type=int,
+        default=0,
+        help="continue region shaping to this budget when the centre-shaped edge "
+        "is (nearly) blocking at its last budget (0: never)",
+    )
     ap.add_argument("--short-horizon", type=int, default=300)
     ap.add_argument("--short-budget", type=int, default=40_000)
     ap.add_argument("--n-eval", type=int, default=300)
-    ap.add_argument("--weak", type=float, default=0.05,
-                    help="'nearly blocking' for --region-extend: centre p̂ at the last budget "
-                         "below this")
-    ap.add_argument("--strong", type=float, default=0.95,
-                    help="skip the region and short-horizon variants of an edge whose centre "
-                         "p̂ at the second budget is at least this (already solved)")
-    ap.add_argument("--max-minutes", type=float, default=None,
-                    help="start no new edge after this many minutes (resume later)")
+    ap.add_argument(
+        "--weak",
+        type=float,
+        default=0.05,
+        help="'nearly blocking' for --region-extend: centre p̂ at the last budget below this",
+    )
+    ap.add_argument(
+        "--strong",
+        type=float,
+        default=0.95,
+        help="skip the region and short-horizon variants of an edge whose centre "
+        "p̂ at the second budget is at least this (already solved)",
+    )
+    ap.add_argument(
+        "--max-minutes",
+        type=float,
+        default=None,
+        help="start no new edge after this many minutes (resume later)",
+    )
     ap.add_argument("--seed", type=int, default=0, help="training seed (LearnConfig.seed)")
-    ap.add_argument("--layouts", nargs="+", default=None,
-                    help="e.g. hundred random100:0 (default: hundred and random100 seeds 0..4)")
+    ap.add_argument(
+        "--layouts",
+        nargs="+",
+        default=None,
+        help="e.g. hundred random100:0 (default: hundred and random100 seeds 0..4)",
+    )
     ap.add_argument("--edges", nargs="+", default=None, help="only these edges, as U->V")
     ap.add_argument("--train-infeasible", action="store_true")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--fresh", action="store_true", help="ignore an existing results file")
-    ap.add_argument("--no-det", action="store_true",
-                    help="skip the deterministic evaluation at the last centre budget")
-    ap.add_argument("--add-variants", action="store_true",
-                    help="second pass: add the region and short-horizon variants to finished "
-                         "edges run without them (first pass with --strong 0)")
+    ap.add_argument(
+        "--no-det",
+        action="store_true",
+        help="skip the deterministic evaluation at the last centre budget",
+    )
+    ap.add_argument(
+        "--add-variants",
+        action="store_true",
+        help="second pass: add the region and short-horizon variants to finished "
+        "edges run without them (first pass with --strong 0)",
+    )
     args = ap.parse_args()
     if args.quick:
         args.budgets, args.region_budgets = [4096, 8192], [4096, 8192]
         args.short_budget, args.n_eval = 8192, 50
         args.layouts = args.layouts or ["hundred"]
         args.edges = args.edges or ["START_1->M1", "M1->M3"]
-    out_path = args.out or (Path("/tmp/large_diagnosis_quick/large_diagnosis.json") if args.quick
-                            else RESULTS / "large_diagnosis.json")
+    out_path = args.out or (
+        Path("/tmp/large_diagnosis_quick/large_diagnosis.json")
+        if args.quick
+        else RESULTS / "large_diagnosis.json"
+    )
     if args.plots_only:
         plots(load_doc(out_path), out_path)
         return
-    layouts = LAYOUTS if args.layouts is None else [
-        (x.split(":")[0], int(x.split(":")[1]) if ":" in x else None) for x in args.layouts]
+    layouts = (
+        LAYOUTS
+        if args.layouts is None
+        else [(x.split(":")[0], int(x.split(":")[1]) if ":" in x else None) for x in args.layouts]
+    )
 
     t_import = time.perf_counter()
     import torch
 
     import envs
+    from envs.rooms.sampling import RegionSampler
     from envs.scenarios import spec_for
-    from envs.scenarios.base import free_region_sampler
-    from spectrl.learn import edge_seed, set_threads
+    from refine.learn import edge_seed, set_threads
+    from spectrl.regions import Region
 
     import_seconds = time.perf_counter() - t_import
     set_threads(1)
@@ -563,8 +670,7 @@ def main() -> None:
     doc: dict[str, Any] = {}
     if out_path.exists() and not args.fresh:
         doc = load_doc(out_path)
-        print(f"resuming {out_path} (finished edges are kept with their own settings)",
-              flush=True)
+        print(f"resuming {out_path} (finished edges are kept with their own settings)", flush=True)
         hist = doc.setdefault("settings_history", [])
         if not hist or hist[-1]["settings_key"] != key:
             hist.append({"settings_key": key, "settings": settings(args)})
@@ -572,12 +678,17 @@ def main() -> None:
         doc = {
             "benchmark": "large_diagnosis",
             "description": "each edge of hundred / random100 (seeds 0..4) trained independently "
-                           "from uniform starts over the free part of its source region",
-            "settings": settings(args), "settings_key": key,
+            "from uniform starts over the free part of its source region",
+            "settings": settings(args),
+            "settings_key": key,
             "settings_history": [{"settings_key": key, "settings": settings(args)}],
-            "machine": {"python": platform.python_version(), "torch": torch.__version__,
-                        "torch_threads": torch.get_num_threads(), "cpus": os.cpu_count(),
-                        "platform": platform.platform()},
+            "machine": {
+                "python": platform.python_version(),
+                "torch": torch.__version__,
+                "torch_threads": torch.get_num_threads(),
+                "cpus": os.cpu_count(),
+                "platform": platform.platform(),
+            },
             "import_seconds": round(import_seconds, 2),
             "notes": [
                 "success = p̂ over n_eval rollouts from the same uniform start states at every "
@@ -603,19 +714,31 @@ def main() -> None:
         fac = envs.edge_env_factory(sc)
         t0 = time.perf_counter()
         geo = Geo(sc.layout)
-        lay_doc = doc["layouts"].setdefault(lname, {
-            "scenario": name, "seed": seed, "corners": {k: list(v) for k, v in
-                                                        sc.facts.get("corners", {}).items()},
-            "source": g.source, "finals": sorted(g.finals),
-            "graph_edges": [f"{u}->{v}" for u, v in g.edges], "edges": {}})
+        lay_doc = doc["layouts"].setdefault(
+            lname,
+            {
+                "scenario": name,
+                "seed": seed,
+                "corners": {k: list(v) for k, v in sc.facts.get("corners", {}).items()},
+                "source": g.source,
+                "finals": sorted(g.finals),
+                "graph_edges": [f"{u}->{v}" for u, v in g.edges],
+                "edges": {},
+            },
+        )
         lay_doc["geo_seconds"] = round(time.perf_counter() - t0, 2)
-        for (u, v) in g.edges:
+        for u, v in g.edges:
             ename = f"{u}->{v}"
             if args.edges and ename not in args.edges:
                 continue
             prev = lay_doc["edges"].get(ename)
-            add = (args.add_variants and prev is not None and "center" in prev
-                   and prev.get("region") is None and prev.get("short_horizon") is None)
+            add = (
+                args.add_variants
+                and prev is not None
+                and "center" in prev
+                and prev.get("region") is None
+                and prev.get("short_horizon") is None
+            )
             if prev is not None and not add:
                 continue
             if args.max_minutes and time.perf_counter() - t_all > 60 * args.max_minutes:
@@ -624,26 +747,37 @@ def main() -> None:
                 break
             src_r, tgt_r = region_of_vertex(sc, u), region_of_vertex(sc, v)
             if src_r == tgt_r:
-                lay_doc["edges"][ename] = {"trivial": True,
-                                           "note": "target region = source region (success 1 "
-                                                   "at step 0)"}
+                lay_doc["edges"][ename] = {
+                    "trivial": True,
+                    "note": "target region = source region (success 1 at step 0)",
+                }
                 continue
             truth = EdgeTruth(geo, sc, src_r, tgt_r)
-            sampler = free_region_sampler(sc.layout, sc.region(src_r))
+            sampler = RegionSampler(sc.layout, Region.boxes(sc.region(src_r)))
             pool = sampler(np.random.default_rng(edge_seed(args.seed, (u, v), "pool")), 20_000)
-            eval_starts = sampler(np.random.default_rng(edge_seed(args.seed, (u, v), "evalst")),
-                                  args.n_eval)
+            eval_starts = sampler(
+                np.random.default_rng(edge_seed(args.seed, (u, v), "evalst")), args.n_eval
+            )
             gt = truth.summary(eval_starts)
-            row: dict[str, Any] = {"source_region": src_r, "target_region": tgt_r,
-                                   "ground_truth": gt}
+            row: dict[str, Any] = {
+                "source_region": src_r,
+                "target_region": tgt_r,
+                "ground_truth": gt,
+            }
             if gt["reachable_fraction"] == 0 and not args.train_infeasible:
                 row["skipped"] = "no start state can reach the target (ground truth)"
                 lay_doc["edges"][ename] = row
                 save_doc(doc, out_path)
                 print(f"{lname} {ename}: infeasible, skipped", flush=True)
                 continue
-            ctx = {"graph": g, "factory": fac, "pool": pool, "eval_starts": eval_starts,
-                   "eval_seed": edge_seed(args.seed, (u, v), "eval"), "truth": truth}
+            ctx = {
+                "graph": g,
+                "factory": fac,
+                "pool": pool,
+                "eval_starts": eval_starts,
+                "eval_seed": edge_seed(args.seed, (u, v), "eval"),
+                "truth": truth,
+            }
             te = time.perf_counter()
             load0 = load()
             if add:  # second pass: only the shaping and horizon variants
@@ -651,8 +785,9 @@ def main() -> None:
                 row = prev
                 centre = prev["center"]
             else:
-                centre = runner.variant(ctx, (u, v), "center", fac.horizon, args.budgets,
-                                        not args.no_det)
+                centre = runner.variant(
+                    ctx, (u, v), "center", fac.horizon, args.budgets, not args.no_det
+                )
             cb = sorted({r["budget"] for r in centre["evals"]})
             p_at = {r["budget"]: r["p_hat"] for r in centre["evals"] if not r["deterministic"]}
             region = short = None
@@ -661,26 +796,39 @@ def main() -> None:
                 if args.region_extend and p_at[args.budgets[-1]] < args.weak:
                     rb.append(args.region_extend)
                 region = runner.variant(ctx, (u, v), "region", fac.horizon, rb, False)
-                short = runner.variant(ctx, (u, v), "center", args.short_horizon,
-                                       [args.short_budget], False)
+                short = runner.variant(
+                    ctx, (u, v), "center", args.short_horizon, [args.short_budget], False
+                )
             if add:
-                row.update({"variants_settings_key": key, "region": region,
-                            "short_horizon": short,
-                            "variants_seconds": round(time.perf_counter() - te, 1),
-                            "variants_load_average": {"start": load0, "end": load()}})
+                row.update(
+                    {
+                        "variants_settings_key": key,
+                        "region": region,
+                        "short_horizon": short,
+                        "variants_seconds": round(time.perf_counter() - te, 1),
+                        "variants_load_average": {"start": load0, "end": load()},
+                    }
+                )
             else:
-                row.update({
-                    "settings_key": key,
-                    "center": centre, "region": region, "short_horizon": short,
-                    "seconds": round(time.perf_counter() - te, 1),
-                    "load_average": {"start": load0, "end": load()},
-                })
+                row.update(
+                    {
+                        "settings_key": key,
+                        "center": centre,
+                        "region": region,
+                        "short_horizon": short,
+                        "seconds": round(time.perf_counter() - te, 1),
+                        "load_average": {"start": load0, "end": load()},
+                    }
+                )
             row["verdict"] = verdict(row)
             lay_doc["edges"][ename] = row
             doc["summary"] = summarise(doc)
             save_doc(doc, out_path)
-            print(f"{lname} {ename}: {json.dumps(row['verdict'])} [{row.get('seconds')} s, load "
-                  f"{load0[0]}, total {time.perf_counter() - t_all:.0f} s]", flush=True)
+            print(
+                f"{lname} {ename}: {json.dumps(row['verdict'])} [{row.get('seconds')} s, load "
+                f"{load0[0]}, total {time.perf_counter() - t_all:.0f} s]",
+                flush=True,
+            )
     doc["summary"] = summarise(doc)
     doc["wall_seconds_this_invocation"] = round(time.perf_counter() - t_all, 1)
     save_doc(doc, out_path)
@@ -726,8 +874,11 @@ def load_doc(path: Path) -> dict[str, Any]:
 
 # ----------------------------------------------------------------------------- verdicts
 def _p(var: dict[str, Any], budget: int | None = None, det: bool = False) -> float | None:
-    rows = [r for r in var["evals"] if r["deterministic"] == det and
-            (budget is None or r["budget"] == budget)]
+    rows = [
+        r
+        for r in var["evals"]
+        if r["deterministic"] == det and (budget is None or r["budget"] == budget)
+    ]
     return rows[-1]["p_hat"] if rows else None
 
 
@@ -781,16 +932,23 @@ def summarise(doc: dict[str, Any]) -> dict[str, Any]:
             rowp = {"path": p}
             for which in ("cli", "center_max_budget", "best_variant"):
                 ps = [p_of(e, which) for e in es]
-                rowp[which] = {"all_edges_positive": all(x > 0 for x in ps),
-                               "product_of_independent_estimates": r3(float(np.prod(ps)))}
+                rowp[which] = {
+                    "all_edges_positive": all(x > 0 for x in ps),
+                    "product_of_independent_estimates": r3(float(np.prod(ps))),
+                }
             pinfo.append(rowp)
         out["layouts"][lname] = {
-            "edges_done": len(edges), "blocking_everywhere": blocking,
-            "blocking_center": blocking_c, "infeasible_ground_truth": infeasible,
+            "edges_done": len(edges),
+            "blocking_everywhere": blocking,
+            "blocking_center": blocking_c,
+            "infeasible_ground_truth": infeasible,
             "paths": pinfo,
-            "any_path_all_positive": {w: any(x[w]["all_edges_positive"] for x in pinfo)
-                                      for w in ("cli", "center_max_budget", "best_variant")}
-            if pinfo else None,
+            "any_path_all_positive": {
+                w: any(x[w]["all_edges_positive"] for x in pinfo)
+                for w in ("cli", "center_max_budget", "best_variant")
+            }
+            if pinfo
+            else None,
         }
     return out
 
@@ -840,28 +998,36 @@ def plots(doc: dict[str, Any], out_path: Path) -> None:
             p = [x["p_hat"] for x in ev]
             lo = [x["p_hat"] - x["ci95"][0] for x in ev]
             hi = [x["ci95"][1] - x["p_hat"] for x in ev]
-            ax.errorbar(b, p, yerr=[lo, hi], color=col, marker="o", ms=3, capsize=2,
-                        label=ename)
+            ax.errorbar(b, p, yerr=[lo, hi], color=col, marker="o", ms=3, capsize=2, label=ename)
             dt = [x for x in r["center"]["evals"] if x["deterministic"]]
             if dt:
                 ax.plot([dt[-1]["budget"] / 1000], [dt[-1]["p_hat"]], "x", color=col, ms=7)
             if r.get("region"):
                 rv = [x for x in r["region"]["evals"] if not x["deterministic"]]
-                ax.plot([x["budget"] / 1000 for x in rv], [x["p_hat"] for x in rv], "s--",
-                        color=col, mfc="none", ms=5, lw=0.8)
+                ax.plot(
+                    [x["budget"] / 1000 for x in rv],
+                    [x["p_hat"] for x in rv],
+                    "s--",
+                    color=col,
+                    mfc="none",
+                    ms=5,
+                    lw=0.8,
+                )
             if r.get("short_horizon"):
                 sv = r["short_horizon"]["evals"][-1]
-                ax.plot([sv["budget"] / 1000 + 4], [sv["p_hat"]], "^", color=col, mfc="none",
-                        ms=6)
+                ax.plot([sv["budget"] / 1000 + 4], [sv["p_hat"]], "^", color=col, mfc="none", ms=6)
         ax.set_title(lname, fontsize=9)
         ax.set_xlabel("PPO timesteps (k)")
         ax.set_ylabel("edge success p̂ (sampled)")
         ax.set_ylim(-0.03, 1.03)
         ax.legend(fontsize=6, loc="best")
-    for ax in axes.ravel()[len(lays):]:
+    for ax in axes.ravel()[len(lays) :]:
         ax.axis("off")
-    fig.suptitle("Independent edges: o-line centre shaping (H=1000, 95% Wilson), x deterministic "
-                 "at the last budget, □ region shaping, △ centre H=300", fontsize=9)
+    fig.suptitle(
+        "Independent edges: o-line centre shaping (H=1000, 95% Wilson), x deterministic "
+        "at the last budget, □ region shaping, △ centre H=300",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(f"{stem}_success.png", dpi=110)
     plt.close(fig)
@@ -881,8 +1047,9 @@ def plots(doc: dict[str, Any], out_path: Path) -> None:
     cands.sort(key=lambda c: (-c[0], -c[1]))
     picks = [c for c in cands if c[0]][:1] + [c for c in cands if not c[0]][:1]
     for _, _, lname, ename, r, ev in picks:
-        closest_map(doc, lname, ename, r, ev, Path(f"{stem}_closest_{lname}_"
-                                                    f"{ename.replace('->', '-')}.png"))
+        closest_map(
+            doc, lname, ename, r, ev, Path(f"{stem}_closest_{lname}_{ename.replace('->', '-')}.png")
+        )
     # 3. shaping and horizon at the same budget
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 4.2))
     xs, ys, xs2, ys2 = [], [], [], []
@@ -891,10 +1058,16 @@ def plots(doc: dict[str, Any], out_path: Path) -> None:
             if not r.get("short_horizon") or not r.get("region"):
                 continue
             b = r["short_horizon"]["evals"][-1]["budget"]
-            c = [x["p_hat"] for x in r["center"]["evals"]
-                 if x["budget"] == b and not x["deterministic"]]
-            rg = [x["p_hat"] for x in r["region"]["evals"]
-                  if x["budget"] == b and not x["deterministic"]]
+            c = [
+                x["p_hat"]
+                for x in r["center"]["evals"]
+                if x["budget"] == b and not x["deterministic"]
+            ]
+            rg = [
+                x["p_hat"]
+                for x in r["region"]["evals"]
+                if x["budget"] == b and not x["deterministic"]
+            ]
             if c and rg:
                 xs.append(c[0])
                 ys.append(rg[0])
@@ -920,38 +1093,67 @@ def plots(doc: dict[str, Any], out_path: Path) -> None:
     plt.close(fig)
 
 
-def closest_map(doc: dict[str, Any], lname: str, ename: str, r: dict[str, Any],
-                ev: dict[str, Any], path: Path) -> None:
+def closest_map(
+    doc: dict[str, Any], lname: str, ename: str, r: dict[str, Any], ev: dict[str, Any], path: Path
+) -> None:
     import matplotlib.pyplot as plt
 
     import envs
     from envs.rooms.render import draw_layout
 
     lay = doc["layouts"][lname]
-    sc = envs.get_scenario(lay["scenario"], **({} if lay["seed"] is None else
-                                                {"seed": lay["seed"]}))
-    regions = {r["source_region"]: sc.region(r["source_region"]),
-               r["target_region"]: sc.region(r["target_region"])}
+    sc = envs.get_scenario(
+        lay["scenario"], **({} if lay["seed"] is None else {"seed": lay["seed"]})
+    )
+    regions = {
+        r["source_region"]: sc.region(r["source_region"]),
+        r["target_region"]: sc.region(r["target_region"]),
+    }
     pl = ev["plot"]
     fig, ax = plt.subplots(figsize=(7.5, 7.5))
-    draw_layout(sc.layout, ax, regions=regions,
-                trajectories=[np.asarray(t) for t in pl["trajectories"][:3]], label_rooms=True)
+    draw_layout(
+        sc.layout,
+        ax,
+        regions=regions,
+        trajectories=[np.asarray(t) for t in pl["trajectories"][:3]],
+        label_rooms=True,
+    )
     pts = np.asarray(pl["closest_points"])
     gc = np.array([np.nan if v is None else v for v in pl["closest_geodesic"]], float)
     gs = np.array([np.nan if v is None else v for v in pl["start_geodesic"]], float)
     ratio = gc / gs
     unreach = ~np.isfinite(ratio)
-    sca = ax.scatter(pts[~unreach, 0], pts[~unreach, 1], c=ratio[~unreach], cmap="viridis_r",
-                     vmin=0, vmax=1.5, s=14, zorder=8, edgecolors="black", linewidths=0.3)
+    sca = ax.scatter(
+        pts[~unreach, 0],
+        pts[~unreach, 1],
+        c=ratio[~unreach],
+        cmap="viridis_r",
+        vmin=0,
+        vmax=1.5,
+        s=14,
+        zorder=8,
+        edgecolors="black",
+        linewidths=0.3,
+    )
     if unreach.any():
-        ax.scatter(pts[unreach, 0], pts[unreach, 1], marker="x", color="red", s=14, zorder=8,
-                   label="start cannot reach target")
+        ax.scatter(
+            pts[unreach, 0],
+            pts[unreach, 1],
+            marker="x",
+            color="red",
+            s=14,
+            zorder=8,
+            label="start cannot reach target",
+        )
         ax.legend(loc="lower right", fontsize=7)
     tp = r["center"]["target_point"]
     ax.plot(tp[0], tp[1], "*", color="gold", markeredgecolor="black", ms=14, zorder=9)
     fig.colorbar(sca, ax=ax, shrink=0.7, label="geodesic to target: closest point / start")
-    ax.set_title(f"{lname} {ename}\nclosest approach (by centre distance) of the "
-                 f"{len(pts)} failing runs after {ev['budget'] // 1000}k steps", fontsize=9)
+    ax.set_title(
+        f"{lname} {ename}\nclosest approach (by centre distance) of the "
+        f"{len(pts)} failing runs after {ev['budget'] // 1000}k steps",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(str(path), dpi=110)
     plt.close(fig)

@@ -1,0 +1,257 @@
+"""Exploration for an edge that no run has traversed: find one route from its start states into
+its target, so that waypoints can be placed along it (:func:`refine.procedures.route_refine`).
+
+This is Go-Explore's "first return, then explore" (Ecoffet et al., Nature 2021) over an archive
+of cells of the state space: runs are restored to archived states and take random, persistent
+actions; every new cell reached inside the edge's safe set joins the archive with the segment
+of states that reached it. Half of each batch returns to the least-chosen cells (novelty), half
+to the cells closest to the target by the edge's own distance (progress), so a maze's dead-end
+pockets slow the search down but cannot trap it. Nothing here knows the layout: it needs an
+environment that can start runs at given states, the edge's regions and the state bounds.
+
+The route is only a proposal. Waypoints placed on it are verified like any refinement, and the
+edges between them are learned by the learner; exploration never produces a policy.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from gymnasium import spaces
+
+from envs.edge import EdgeEnvFactory, replays
+from envs.types import FloatArray
+from refine.learn.task import EdgeTask
+
+Cell = tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class ExploreConfig:
+    """``steps``: the most environment steps one search may take; ``batch`` runs per round,
+    each ``walk`` steps from its chosen cell; ``resolution`` cells per coordinate across the
+    bounds; an action is kept for the next step with probability ``persist``."""
+
+    steps: int = 2_000_000
+    batch: int = 256
+    walk: int = 24
+    resolution: int = 64
+    persist: float = 0.8
+
+
+@dataclass
+class Archive:
+    """Cells seen inside the safe set: a representative state, the parent cell and the states
+    that led from the parent's representative here (an executed segment)."""
+
+    lo: FloatArray
+    size: FloatArray
+    rep: dict[Cell, FloatArray] = field(default_factory=dict)
+    parent: dict[Cell, Cell | None] = field(default_factory=dict)
+    segment: dict[Cell, FloatArray] = field(default_factory=dict)
+    chosen: dict[Cell, int] = field(default_factory=dict)
+    moves: set[tuple[Cell, Cell]] = field(default_factory=set)
+
+    def cell(self, x: FloatArray) -> Cell:
+        return tuple(int(v) for v in np.floor((x - self.lo) / self.size))
+
+    def cells(self, X: FloatArray) -> list[Cell]:
+        idx = np.floor((X - self.lo) / self.size).astype(np.int64)
+        return [tuple(r) for r in idx.tolist()]
+
+    def add(self, c: Cell, rep: FloatArray, parent: Cell | None, seg: FloatArray) -> bool:
+        if c in self.rep:
+            return False
+        self.rep[c], self.parent[c], self.segment[c] = rep, parent, seg
+        self.chosen[c] = 0
+        return True
+
+    def route(self, c: Cell) -> FloatArray:
+        """The executed states from a root cell to ``c``'s representative."""
+        parts = []
+        while c is not None:
+            parts.append(self.segment[c])
+            nxt = self.parent[c]
+            c = nxt  # type: ignore[assignment]
+        return np.concatenate(parts[::-1])
+
+
+@dataclass(frozen=True)
+class Route:
+    """An executed route from a start state into the target (``states[-1]`` is in it), the
+    archive it was found in, and the environment steps the search took."""
+
+    states: FloatArray
+    archive: Archive
+    steps: int
+
+
+def _archive(bounds: tuple[FloatArray, FloatArray], config: ExploreConfig) -> Archive:
+    lo, hi = (np.asarray(b, np.float64) for b in bounds)
+    return Archive(lo, np.maximum((hi - lo) / config.resolution, 1e-9))
+
+
+def _seed(archive: Archive, task: EdgeTask, trajectories: list[FloatArray]) -> None:
+    """Archive the safe states of earlier runs; a cell's segment is the run's states from where
+    it entered the previous cell (routes are continuous up to a cell's width)."""
+    for z in trajectories:
+        z = np.asarray(z, np.float64)
+        safe = task.safe.contains(z)
+        cells = archive.cells(z)
+        archive.add(cells[0], z[0], None, z[:1])
+        prev, start = cells[0], 0
+        for t in range(1, len(z)):
+            if not safe[t]:
+                break
+            c = cells[t]
+            if c == prev:
+                continue
+            archive.add(c, z[t], prev, z[start + 1 : t + 1])
+            archive.moves.add((prev, c))
+            prev, start = c, t
+
+
+def _choose(archive: Archive, task: EdgeTask, n: int, rng: np.random.Generator) -> list[Cell]:
+    keys = list(archive.rep)
+    reps = np.array([archive.rep[c] for c in keys])
+    novelty = 1.0 / np.sqrt(1.0 + np.array([archive.chosen[c] for c in keys], np.float64))
+    half = n // 2
+    picks = list(rng.choice(len(keys), size=n - half, p=novelty / novelty.sum()))
+    dist = task.distance(reps)
+    near = np.argsort(dist)[: max(1, min(len(keys), 4 * half))]
+    w = novelty[near] / novelty[near].sum()
+    picks += list(near[rng.choice(len(near), size=half, p=w)])
+    out = [keys[int(i)] for i in picks]
+    for c in out:
+        archive.chosen[c] += 1
+    return out
+
+
+def _actions(space: spaces.Space, n: int, rng: np.random.Generator) -> np.ndarray:
+    if isinstance(space, spaces.Box):
+        lo = np.where(np.isfinite(space.low), space.low, -1.0)
+        hi = np.where(np.isfinite(space.high), space.high, 1.0)
+        return rng.uniform(lo, hi, size=(n, *space.shape)).astype(np.float32)
+    return np.array([space.sample() for _ in range(n)])
+
+
+def explore(
+    factory: EdgeEnvFactory,
+    task: EdgeTask,
+    trajectories: list[FloatArray],
+    config: ExploreConfig,
+    seed: int,
+) -> Route | None:
+    """Search for a route into ``task.target`` from the start states of ``trajectories`` (the
+    edge's own evaluation runs, whose states seed the archive). None when the budget runs out,
+    or when the environment cannot start runs at given states or has no bounds."""
+    if replays(factory) or factory.bounds is None or not trajectories:
+        return None
+    rng = np.random.default_rng(seed)
+    archive = _archive(factory.bounds, config)
+    _seed(archive, task, trajectories)
+    if not archive.rep:
+        return None
+    steps = 0
+    while steps < config.steps:
+        picked = _choose(archive, task, config.batch, rng)
+        found = _round(factory, task, archive, picked, config, rng)
+        steps += config.batch * config.walk
+        if found is not None:
+            return Route(found, archive, steps)
+    return None
+
+
+def _round(
+    factory: EdgeEnvFactory,
+    task: EdgeTask,
+    archive: Archive,
+    picked: list[Cell],
+    config: ExploreConfig,
+    rng: np.random.Generator,
+) -> FloatArray | None:
+    """One batch of walks from the picked cells; the route into the target if one got there."""
+    starts = np.array([archive.rep[c] for c in picked])
+    n = len(picked)
+    venv = factory.make(
+        n,
+        task=None,
+        starts=starts,
+        target=task.target_point,
+        seed=int(rng.integers(2**31 - 1)),
+        max_episode_steps=config.walk + 1,
+    )
+    try:
+        venv.reset()
+        walks = [factory.states(venv)]
+        alive = np.ones(n, dtype=bool)
+        act = _actions(venv.action_space, n, rng)
+        origin = list(picked)
+        seg_start = np.zeros(n, dtype=np.int64)
+        for t in range(1, config.walk + 1):
+            fresh = _actions(venv.action_space, n, rng)
+            keep = rng.random(n) < config.persist
+            act = np.where(keep.reshape(-1, *([1] * (act.ndim - 1))), act, fresh)
+            venv.step(act)
+            X = factory.states(venv)
+            walks.append(X)
+            alive &= task.safe.contains(X) | task.target.contains(X)
+            hit = alive & task.target.contains(X)
+            if hit.any():
+                j = int(np.flatnonzero(hit)[0])
+                tail = np.array([w[j] for w in walks[int(seg_start[j]) :]])
+                return np.concatenate([archive.route(origin[j]), tail[1:]])
+            for j, c in zip(np.flatnonzero(alive).tolist(), archive.cells(X[alive]), strict=True):
+                if c == origin[j]:
+                    continue
+                seg = np.array([w[j] for w in walks[int(seg_start[j]) :]])
+                archive.add(c, X[j].copy(), origin[j], seg[1:] if len(seg) > 1 else seg)
+                archive.moves.add((origin[j], c))
+                origin[j], seg_start[j] = c, t
+    finally:
+        venv.close()
+    return None
+
+
+def shortcut(route: Route, task: EdgeTask) -> FloatArray:
+    """The route's cells shortened over the archive's observed moves (Dijkstra on cell-centre
+    distances), as representative states from the route's first cell to its last."""
+    a = route.archive
+    cells = a.cells(route.states)
+    first, goal_state = cells[0], route.states[-1]
+    graph: dict[Cell, list[Cell]] = {}
+    for x, y in a.moves:
+        graph.setdefault(x, []).append(y)
+    # the route's own consecutive cells are moves too (the last one enters the target)
+    for x, y in itertools.pairwise(cells):
+        if x != y:
+            graph.setdefault(x, []).append(y)
+    goal = cells[-1]
+    reps = dict(a.rep)
+    reps.setdefault(goal, goal_state)
+    for c in cells:
+        reps.setdefault(c, route.states[cells.index(c)])
+    best = {first: 0.0}
+    back: dict[Cell, Cell] = {}
+    heap = [(0.0, first)]
+    while heap:
+        d, x = heapq.heappop(heap)
+        if x == goal:
+            break
+        if d > best.get(x, math.inf):
+            continue
+        for y in graph.get(x, []):
+            nd = d + float(np.linalg.norm(reps[y] - reps[x]))
+            if nd < best.get(y, math.inf):
+                best[y], back[y] = nd, x
+                heapq.heappush(heap, (nd, y))
+    path = [goal]
+    while path[-1] != first:
+        path.append(back[path[-1]])
+    out = np.array([reps[c] for c in reversed(path)])
+    out[-1] = goal_state
+    return out
