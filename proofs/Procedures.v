@@ -238,3 +238,35 @@ Section Past.
     contradiction.
   Qed.
 End Past.
+
+(** ** RouteRefine: a chain of waypoints on one edge
+
+    For an edge [e = u -> u'] that no run traversed, the Python side places
+    waypoints [w1 ... wk] along a route found by exploration, with
+    [bv wi = be e ∩ Bi] and every new edge safe in [be e]
+    ([refine.procedures.route_refine]).  That graph is AddRefine applied
+    [k] times, each time to the edge that still ends in [u']: the first
+    application puts [w1] between [u] and [u'], the next puts [w2] between
+    [w1] and [u'], and so on; the safe set of [wi -> u'] is [be e]
+    throughout.  Each application is sound, and soundness composes. *)
+Section Route.
+  Context {S : Type}.
+
+  Fixpoint route_refine {V : Type} (G : graph S V) (u u' : V) (boxes : list (region S))
+    : pgraph S :=
+    match boxes with
+    | [] => PG G
+    | B :: rest => route_refine (add_refine G u u' B) None (Some u') rest
+    end.
+
+  Theorem route_refine_sound : forall boxes (V : Type) (G : graph S V) u u',
+      edge G u u' -> refines (pG (route_refine G u u' boxes)) G.
+  Proof.
+    induction boxes as [| B rest IH]; intros V G u u' He.
+    - intros z T Hs; exact Hs.
+    - simpl. eapply refines_trans.
+      + apply IH. reflexivity.
+      + apply add_refine_sound; exact He.
+  Qed.
+
+End Route.

@@ -92,6 +92,7 @@ class RunConfig:
             threshold=self.threshold,
             params=Params(avoid_k=self.avoid_k, margin=self.margin),
             max_refinements=self.max_refinements,
+            seed=self.seed,
         )
 
     def replace(self, **changes: Any) -> RunConfig:

@@ -26,6 +26,8 @@ from gymnasium import spaces
 from envs.edge import EdgeEnvFactory, replays
 from envs.types import FloatArray
 from refine.learn.task import EdgeTask
+from refine.procedures import CannotRefine, Outcome, route_refine
+from spectrl.graph import AbstractGraph, EdgeKey
 
 Cell = tuple[int, ...]
 
@@ -34,13 +36,16 @@ Cell = tuple[int, ...]
 class ExploreConfig:
     """``steps``: the most environment steps one search may take; ``batch`` runs per round,
     each ``walk`` steps from its chosen cell; ``resolution`` cells per coordinate across the
-    bounds; an action is kept for the next step with probability ``persist``."""
+    bounds; an action is kept for the next step with probability ``persist``. Waypoints are
+    at most ``max_hop`` route cells apart, each a box ``width`` cells either side."""
 
-    steps: int = 2_000_000
+    steps: int = 1_000_000
     batch: int = 256
     walk: int = 24
     resolution: int = 64
     persist: float = 0.8
+    max_hop: int = 32
+    width: float = 1.0
 
 
 @dataclass
@@ -255,3 +260,79 @@ def shortcut(route: Route, task: EdgeTask) -> FloatArray:
     out = np.array([reps[c] for c in reversed(path)])
     out[-1] = goal_state
     return out
+
+
+def _simplify(path: FloatArray, eps: float) -> list[int]:
+    """Ramer-Douglas-Peucker: the indices of the points kept so that the polyline through them
+    stays within ``eps`` of ``path`` (iterative, so long paths cannot exhaust the stack)."""
+    keep = {0, len(path) - 1}
+    todo = [(0, len(path) - 1)]
+    while todo:
+        i, j = todo.pop()
+        if j <= i + 1:
+            continue
+        a, b = path[i], path[j]
+        ab = b - a
+        pts = path[i + 1 : j] - a
+        denom = float(ab @ ab)
+        if denom == 0.0:
+            dist = np.linalg.norm(pts, axis=1)
+        else:
+            t = np.clip(pts @ ab / denom, 0.0, 1.0)
+            dist = np.linalg.norm(pts - t[:, None] * ab, axis=1)
+        k = int(np.argmax(dist))
+        if dist[k] > eps:
+            m = i + 1 + k
+            keep.add(m)
+            todo += [(i, m), (m, j)]
+    return sorted(keep)
+
+
+def place_waypoints(route: Route, path: FloatArray, max_hop: int) -> FloatArray:
+    """Waypoints along ``path`` (a shortcut route of cell representatives): the corners that
+    keep the polyline within half a cell of the route (so a straight hop between two
+    waypoints follows executed motion, not a line through a wall), and more wherever a hop
+    would span more than ``max_hop`` route points. The path's last point (in the target) is
+    not a waypoint. ``(k, dim)``, possibly empty."""
+    corners = _simplify(path, 0.5 * float(np.min(route.archive.size)))
+    idx: list[int] = []
+    for i, j in itertools.pairwise(corners):
+        n = -(-(j - i) // max_hop)  # ceil: hops of at most max_hop points
+        idx += [i + round(k * (j - i) / n) for k in range(1, n)] + [j]
+    idx = idx[:-1]  # the last corner is the target state
+    return np.array([path[i] for i in idx], dtype=np.float64).reshape(len(idx), path.shape[1])
+
+
+def explore_refine(
+    g: AbstractGraph,
+    e: EdgeKey,
+    trajectories: list[FloatArray],
+    factory: EdgeEnvFactory,
+    config: ExploreConfig,
+    seed: int,
+) -> Outcome:
+    """RouteRefine for ``e``: explore for a route from the edge's own start states, shorten it,
+    and place waypoints on it (:func:`refine.procedures.route_refine`)."""
+    if getattr(factory, "bounds", None) is None or replays(factory):
+        return CannotRefine(
+            "route_refine", e, "the environment cannot start runs at given states within bounds"
+        )
+    task = EdgeTask.from_graph(g, e, factory.bounds, shaping="region")
+    route = explore(factory, task, trajectories, config, seed)
+    if route is None:
+        return CannotRefine(
+            "route_refine",
+            e,
+            f"exploration found no route into β({e[1]}) within β({e[0]}→{e[1]}) "
+            f"in {config.steps} steps",
+        )
+    path = shortcut(route, task)
+    wps = place_waypoints(route, path, config.max_hop)
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    details = {
+        "exploration_steps": route.steps,
+        "cells": len(route.archive.rep),
+        "route_length": round(length, 2),
+        "waypoints": [[round(float(v), 3) for v in w] for w in wps],
+    }
+    return route_refine(g, e, wps, route.archive.size * config.width, details)

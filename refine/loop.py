@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from envs.edge import EdgeEnvFactory
-from refine.learn import LearnResult
+from refine.explore import ExploreConfig, explore_refine
+from refine.learn import LearnResult, edge_seed
 from refine.procedures import Candidate, CannotRefine, Params, candidates
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
@@ -38,6 +39,9 @@ class RefineConfig:
     max_refinements: int = 10
     verify_timeout_ms: int = 20_000
     keep_best: bool = True
+    #: RouteRefine's exploration for edges no candidate improves (None: off)
+    explore: ExploreConfig | None = field(default_factory=ExploreConfig)
+    seed: int = 0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold <= 1.0:
@@ -177,12 +181,13 @@ def baseline(result: LearnResult, old: AbstractGraph, cand: Candidate) -> float:
 
 
 def weak_edges(result: LearnResult, threshold: float, done: set[EdgeKey]) -> list[EdgeKey]:
-    """Learned edges below ``p``: those on the best path first (in path order), then the rest,
-    weakest first (when no path works, the blocking edge is the one to repair)."""
+    """Learned edges below ``p``: those on the best path first, then the rest; each group
+    weakest first, ties in path order (the edge that blocks a path is the one to repair)."""
     weak = [e for e, ro in result.rollouts.items() if ro.p_hat < threshold and e not in done]
     path = result.best_path or ()
     on_path = [(path[i], path[i + 1]) for i in range(len(path) - 1)]
     first = [e for e in on_path if e in weak]
+    first.sort(key=lambda e: result.rollouts[e].p_hat)  # stable: ties keep path order
     rest = sorted((e for e in weak if e not in first), key=lambda e: result.rollouts[e].p_hat)
     return first + rest
 
@@ -295,6 +300,12 @@ class RefinementRun:
                 best is None or trial.p_after > best.p_after
             ):
                 best = trial
+        if best is None and self.config.explore is not None:
+            best = self._explore(e)
+        if best is not None and best.p_after >= self.config.threshold:
+            best.attempt.accepted = True
+            self.log(f"  accepted {best.candidate.procedure}: {best.candidate.description}")
+            return best
         if best is not None and self.config.keep_best:
             best.attempt.accepted = True
             self.log(
@@ -305,6 +316,22 @@ class RefinementRun:
             return best
         self.log(f"  no verified candidate improved {e[0]} -> {e[1]}")
         return None
+
+    def _explore(self, e: EdgeKey) -> Trial | None:
+        """RouteRefine: where no candidate improved ``e``, waypoints along an explored route."""
+        assert self.config.explore is not None
+        ro = self.result.rollouts[e]
+        seed = edge_seed(self.config.seed, e, f"explore{len(self.chain.steps)}")
+        out = explore_refine(
+            self.graph, e, list(ro.trajectories), self.factory, self.config.explore, seed
+        )
+        if isinstance(out, CannotRefine):
+            self.log(f"  {out.procedure}: cannot refine ({out.reason})")
+            return None
+        trial = self._try(out)
+        if trial is None or trial.p_after <= trial.attempt.p_before:
+            return None
+        return trial
 
     def _try(self, cand: Candidate) -> Trial | None:
         """Verify ``cand``; only if every obligation holds, train it and measure its route."""

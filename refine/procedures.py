@@ -17,6 +17,7 @@ sample), it returns :class:`CannotRefine` with the reason; it never invents regi
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -358,7 +359,60 @@ def or_refine(
     return out
 
 
-PROCEDURES = ("seq_refine", "add_refine", "past_refine", "or_refine")
+# ---------------------------------------------------------------------------- RouteRefine
+def _grid(x: np.ndarray) -> list[Fraction]:
+    """Coordinates on a 1/1000 grid: short rationals for z3 (docs/DESIGN.md §3)."""
+    return [Fraction(round(float(v) * 1000), 1000) for v in x]
+
+
+def route_refine(
+    g: AbstractGraph,
+    e: EdgeKey,
+    waypoints: np.ndarray,
+    half_width: np.ndarray,
+    details: dict[str, Any] | None = None,
+) -> Outcome:
+    """A chain of waypoints ``u → w1 → … → wk → u'`` (AddRefine applied ``k`` times): each
+    ``β(wi) = β(e) ∩ box(waypoint i ± half_width)``, every new edge with safe set ``β(e)``,
+    every ``wi`` unmapped; ``e`` itself is removed. For an edge no run has traversed, the
+    waypoints come from an explored route (:mod:`refine.explore`), not from the rollouts."""
+    u, v = e
+    pts = np.asarray(waypoints, dtype=np.float64).reshape(-1, g.dim)
+    if len(pts) == 0:
+        return CannotRefine("route_refine", e, "the explored route needs no waypoint")
+    safe = g.edges[e]
+    V = dict(g.vertices)
+    h: dict[str, str | None] = {x: x for x in g.vertices}
+    chain = [u]
+    for i, c in enumerate(pts):
+        w = g.replace(vertices=V).fresh_name(f"{u}~{v}.{i + 1}")
+        lo = [
+            Fraction(round(float(x - r) * 1000), 1000) for x, r in zip(c, half_width, strict=True)
+        ]
+        hi = [
+            Fraction(round(float(x + r) * 1000), 1000) for x, r in zip(c, half_width, strict=True)
+        ]
+        V[w] = _stack(safe, Polytope.box(lo, hi))
+        h[w] = None
+        chain.append(w)
+    chain.append(v)
+    E = {k: r for k, r in g.edges.items() if k != e}
+    new = tuple(itertools.pairwise(chain))
+    for k in new:
+        E[k] = safe
+    return Candidate(
+        "route_refine",
+        e,
+        g.replace(vertices=V, edges=E),
+        h,
+        new,
+        new,
+        f"{len(pts)} waypoints along an explored route from {u} to {v}",
+        dict(details or {}),
+    )
+
+
+PROCEDURES = ("seq_refine", "add_refine", "past_refine", "or_refine", "route_refine")
 
 
 def candidates(

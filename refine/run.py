@@ -66,6 +66,7 @@ class RunDir:
                 "product_ci": list(result.product_ci),
                 "best_path": list(result.best_path) if result.best_path else None,
                 "timesteps": result.total_timesteps,
+                "edges": [[a, b, ro.p_hat, ro.n] for (a, b), ro in sorted(result.rollouts.items())],
             }
         )
 

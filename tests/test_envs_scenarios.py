@@ -224,7 +224,8 @@ def test_random_hundred_generator() -> None:
             set(sc.rooms_of("MG1")) | set(sc.rooms_of("MG2")),
             set(sc.rooms_of("GOAL")),
         ]
-        assert chain_reachable(sc.layout, [s], stages)[-1]
+        # solvable from every start room: no run starts where the spec cannot be met
+        assert all(chain_reachable(sc.layout, [r], stages)[-1] for r in sc.rooms_of("START"))
         n_doors += len(sc.layout.xdoors) + len(sc.layout.ydoors)
         n_possible += 180
     # conditioning on solvability raises the door density a little above 0.5

@@ -141,8 +141,9 @@ def random_hundred(
     uniformly; Start at the top); M1, M2, MG, MG1, MG2 are 2x2 blocks drawn uniformly from the
     positions not overlapping earlier ones; each door between adjacent rooms is present with
     probability ``p_door``. With ``require_solvable`` the door draw is repeated (same
-    generator) until the spec has a route over the room graph, starting in Start's
-    lower-left room; ``facts["door_draws"]`` says how many draws were needed.
+    generator) until the spec has a route over the room graph from every room of Start (the
+    runs start anywhere in Start, so a sealed start room would cap every method's success);
+    ``facts["door_draws"]`` says how many draws were needed.
     """
     if not isinstance(seed, int | np.integer):
         raise LayoutError(f"seed must be an integer, got {seed!r}")
@@ -165,7 +166,9 @@ def random_hundred(
         present = rng.random(len(adj)) < p_door
         edges = [e for e, keep in zip(adj, present, strict=True) if keep]
         cand = grid_layout(n, n, edges=edges, horizon=1000, name=f"random100_seed{seed}")
-        if not require_solvable or chain_reachable(cand, [start_room], stages)[-1]:
+        if not require_solvable or all(
+            chain_reachable(cand, [r], stages)[-1] for r in _block_rooms(start_c)
+        ):
             layout = cand
             break
     if layout is None:
@@ -217,7 +220,8 @@ def random100_spec_text(seed: int) -> str:
         f"  python -m envs.scenarios random100 {seed} OUT.toml  (do not edit; regenerate).",
         "Rooms (i, j): i along x, j along y, room (0, 0) bottom-left; room (i, j) spans",
         "  [10i, 10i+8] x [10j, 10j+8]. Regions are 2x2 blocks of rooms; each door between",
-        "  adjacent rooms is present with probability 0.5 (redrawn until the spec has a route).",
+        "  adjacent rooms is present with probability 0.5 (redrawn until the spec has a route",
+        "  from every room of Start).",
         "The env samples start states uniformly from the free part of START.",
         f"Failure mode: {sc.failure_mode}.",
         f"Expected refinement: {sc.refinement}.",

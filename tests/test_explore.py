@@ -1,0 +1,72 @@
+"""RouteRefine: exploration finds a route where no run succeeded, the waypoints along it give a
+candidate that passes verification, and environments that cannot restore a state are refused."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.adapters import edge_env_factory
+from envs.gym_replay import GymReplayFactory
+from envs.scenarios import spec_for
+from refine.explore import ExploreConfig, explore, explore_refine, place_waypoints, shortcut
+from refine.learn import EdgeTask
+from refine.procedures import Candidate, CannotRefine
+from verify import decide_subset
+from verify.witness import verify_step
+
+SMALL = ExploreConfig(steps=400_000, batch=128)
+
+
+def _add9() -> tuple:
+    spec = spec_for("add9")
+    g = spec.compile()
+    f = edge_env_factory("add9")
+    (e,) = [k for k in g.edges if k[1] == "GOAL"]
+    starts = f.initial_states(np.random.default_rng(0), 16)
+    return g, f, e, [s[None] for s in starts]
+
+
+def test_exploration_finds_a_route_through_the_staircase() -> None:
+    g, f, e, trajs = _add9()
+    task = EdgeTask.from_graph(g, e, f.bounds, shaping="region")
+    route = explore(f, task, trajs, SMALL, seed=0)
+    assert route is not None and route.steps <= SMALL.steps
+    assert task.target.contains(route.states[-1:])[0]
+    assert task.safe.contains(route.states[:-1]).all()
+    path = shortcut(route, task)
+    assert len(path) <= len(route.states) and task.target.contains(path[-1:])[0]
+    wps = place_waypoints(route, path, SMALL.max_hop)
+    # the staircase turns at every door: a straight line cannot go from START to GOAL
+    assert len(wps) >= 2
+    again = explore(f, task, trajs, SMALL, seed=0)
+    assert again is not None and np.array_equal(again.states, route.states)  # seeded
+
+
+def test_the_waypoint_chain_is_verified_and_sound() -> None:
+    g, f, e, trajs = _add9()
+    out = explore_refine(g, e, trajs, f, SMALL, seed=1)
+    assert isinstance(out, Candidate) and out.procedure == "route_refine"
+    k = len(out.details["waypoints"])
+    assert len(out.train) == len(out.route) == k + 1 and e not in out.graph.edges
+    assert out.route[0][0] == e[0] and out.route[-1][1] == e[1]
+    assert all(out.witness[w] is None for w in out.graph.vertices if w not in g.vertices)
+    report = verify_step(g, out.graph, out.witness)
+    assert report.ok, report.failure
+    for w in out.graph.vertices:
+        if w not in g.vertices:  # every waypoint lies in the weak edge's safe set
+            assert decide_subset(out.graph.vertices[w], g.edges[e]).verdict == "subset"
+
+
+def test_a_factory_that_cannot_restore_states_is_refused() -> None:
+    import gymnasium as gym
+
+    g, _, e, trajs = _add9()
+    replay = GymReplayFactory(
+        lambda: gym.make("MountainCarContinuous-v0"),
+        lambda o: np.asarray(o, np.float64),
+        2,
+        10,
+        (np.zeros(2), np.full(2, 28.0)),
+    )
+    out = explore_refine(g, e, trajs, replay, SMALL, seed=0)
+    assert isinstance(out, CannotRefine) and "cannot start runs" in out.reason
