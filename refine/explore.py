@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from gymnasium import spaces
+from scipy.spatial import cKDTree
 
 from envs.edge import EdgeEnvFactory, replays
 from envs.types import FloatArray
@@ -30,6 +31,8 @@ from refine.procedures import CannotRefine, Outcome, route_refine
 from spectrl.graph import AbstractGraph, EdgeKey
 
 Cell = tuple[int, ...]
+#: the occupancy grid that tests straight hops is this many times finer than the archive's
+FINE = 4
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,20 @@ class ExploreConfig:
     width: float = 1.0
 
 
+@dataclass(frozen=True)
+class Sight:
+    """Explored space: the points within ``radius`` (half an archive cell) of a fine cell
+    some explored state lies in. A point deep inside a wall thicker than ``2 * radius`` is
+    never explored, so a straight line through such a wall is never explored either."""
+
+    tree: cKDTree
+    radius: float
+
+    def explored(self, X: FloatArray) -> bool:
+        d, _ = self.tree.query(X, distance_upper_bound=self.radius)
+        return bool(np.all(np.isfinite(d)))
+
+
 @dataclass
 class Archive:
     """Cells seen inside the safe set: a representative state, the parent cell and the states
@@ -60,6 +77,21 @@ class Archive:
     segment: dict[Cell, FloatArray] = field(default_factory=dict)
     chosen: dict[Cell, int] = field(default_factory=dict)
     moves: set[tuple[Cell, Cell]] = field(default_factory=set)
+    #: cells of a grid ``FINE`` times finer that some explored safe state lies in
+    seen: set[Cell] = field(default_factory=set)
+
+    @property
+    def fine(self) -> FloatArray:
+        out: FloatArray = self.size / FINE
+        return out
+
+    def visit(self, X: FloatArray) -> None:
+        idx = np.unique(np.floor((X - self.lo) / self.fine).astype(np.int64), axis=0)
+        self.seen.update(tuple(r) for r in idx.tolist())
+
+    def sight(self) -> Sight:
+        centres = (np.array(sorted(self.seen), np.float64) + 0.5) * self.fine + self.lo
+        return Sight(cKDTree(centres), 0.5 * float(np.min(self.size)))
 
     def cell(self, x: FloatArray) -> Cell:
         return tuple(int(v) for v in np.floor((x - self.lo) / self.size))
@@ -106,6 +138,7 @@ def _seed(archive: Archive, task: EdgeTask, trajectories: list[FloatArray]) -> N
     for z in trajectories:
         z = np.asarray(z, np.float64)
         safe = task.safe.contains(z)
+        archive.visit(z[np.cumprod(safe) > 0])
         cells = archive.cells(z)
         archive.add(cells[0], z[0], None, z[:1])
         prev, start = cells[0], 0
@@ -205,6 +238,7 @@ def _round(
             X = factory.states(venv)
             walks.append(X)
             alive &= task.safe.contains(X) | task.target.contains(X)
+            archive.visit(X[alive])
             hit = alive & task.target.contains(X)
             if hit.any():
                 j = int(np.flatnonzero(hit)[0])
@@ -262,45 +296,41 @@ def shortcut(route: Route, task: EdgeTask) -> FloatArray:
     return out
 
 
-def _simplify(path: FloatArray, eps: float) -> list[int]:
-    """Ramer-Douglas-Peucker: the indices of the points kept so that the polyline through them
-    stays within ``eps`` of ``path`` (iterative, so long paths cannot exhaust the stack)."""
-    keep = {0, len(path) - 1}
-    todo = [(0, len(path) - 1)]
-    while todo:
-        i, j = todo.pop()
-        if j <= i + 1:
-            continue
-        a, b = path[i], path[j]
-        ab = b - a
-        pts = path[i + 1 : j] - a
-        denom = float(ab @ ab)
-        if denom == 0.0:
-            dist = np.linalg.norm(pts, axis=1)
-        else:
-            t = np.clip(pts @ ab / denom, 0.0, 1.0)
-            dist = np.linalg.norm(pts - t[:, None] * ab, axis=1)
-        k = int(np.argmax(dist))
-        if dist[k] > eps:
-            m = i + 1 + k
-            keep.add(m)
-            todo += [(i, m), (m, j)]
-    return sorted(keep)
+def _sees(sight: Sight, a: FloatArray, b: FloatArray, half: FloatArray) -> bool:
+    """Whether ``b`` is in straight sight, over explored space, from ``a`` and from every corner
+    of the box ``a ± half`` (a hop's runs start anywhere in the previous waypoint's box)."""
+    step = sight.radius / 2.0
+    dim = len(a)
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=dim))) * half
+    for o in np.vstack([np.zeros((1, dim)), corners]):
+        src = a + o
+        n = int(np.ceil(np.linalg.norm(b - src) / step)) + 1
+        if not sight.explored(src + np.linspace(0.0, 1.0, n)[:, None] * (b - src)):
+            return False
+    return True
 
 
-def place_waypoints(route: Route, path: FloatArray, max_hop: int) -> FloatArray:
-    """Waypoints along ``path`` (a shortcut route of cell representatives): the corners that
-    keep the polyline within half a cell of the route (so a straight hop between two
-    waypoints follows executed motion, not a line through a wall), and more wherever a hop
-    would span more than ``max_hop`` route points. The path's last point (in the target) is
-    not a waypoint. ``(k, dim)``, possibly empty."""
-    corners = _simplify(path, 0.5 * float(np.min(route.archive.size)))
-    idx: list[int] = []
-    for i, j in itertools.pairwise(corners):
-        n = -(-(j - i) // max_hop)  # ceil: hops of at most max_hop points
-        idx += [i + round(k * (j - i) / n) for k in range(1, n)] + [j]
-    idx = idx[:-1]  # the last corner is the target state
-    return np.array([path[i] for i in idx], dtype=np.float64).reshape(len(idx), path.shape[1])
+def place_waypoints(route: Route, path: FloatArray, max_hop: int, half: FloatArray) -> FloatArray:
+    """Waypoints along ``path`` (a shortcut route of cell representatives). From each waypoint
+    the next one is the farthest later path point, at most ``max_hop`` points on, that the
+    whole box around it sees over explored space (:func:`_sees`): a policy heading straight
+    for the next waypoint is then not stopped by a wall it cannot see. The path's last point
+    (in the target) is not a waypoint. ``(k, dim)``, possibly empty."""
+    out: list[FloatArray] = []
+    i, m = 0, len(path) - 1
+    box = np.zeros_like(half)  # the route's first point is one start state, not a box
+    sight = route.archive.sight()
+    while True:
+        j = i + 1
+        for k in range(min(m, i + max_hop), i + 1, -1):
+            if _sees(sight, path[i], path[k], box):
+                j = k
+                break
+        if j >= m:
+            break
+        out.append(path[j])
+        i, box = j, half
+    return np.array(out, dtype=np.float64).reshape(len(out), path.shape[1])
 
 
 def explore_refine(
@@ -327,7 +357,8 @@ def explore_refine(
             f"in {config.steps} steps",
         )
     path = shortcut(route, task)
-    wps = place_waypoints(route, path, config.max_hop)
+    half = route.archive.size * config.width
+    wps = place_waypoints(route, path, config.max_hop, half)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     details = {
         "exploration_steps": route.steps,
@@ -335,4 +366,4 @@ def explore_refine(
         "route_length": round(length, 2),
         "waypoints": [[round(float(v), 3) for v in w] for w in wps],
     }
-    return route_refine(g, e, wps, route.archive.size * config.width, details)
+    return route_refine(g, e, wps, half, details)

@@ -35,7 +35,7 @@ def test_exploration_finds_a_route_through_the_staircase() -> None:
     assert task.safe.contains(route.states[:-1]).all()
     path = shortcut(route, task)
     assert len(path) <= len(route.states) and task.target.contains(path[-1:])[0]
-    wps = place_waypoints(route, path, SMALL.max_hop)
+    wps = place_waypoints(route, path, SMALL.max_hop, route.archive.size * SMALL.width)
     # the staircase turns at every door: a straight line cannot go from START to GOAL
     assert len(wps) >= 2
     again = explore(f, task, trajs, SMALL, seed=0)
