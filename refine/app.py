@@ -95,7 +95,7 @@ def run_target(
     progress: bool = True,
 ) -> RefinementRun:
     """Run AutoSpec on ``target`` (see :func:`resolve`) into the run directory ``out``."""
-    tgt = resolve(target, config.seed)
+    tgt = resolve(target, config.layout_seed)
     run = RunDir(out or Path("runs") / f"{tgt.name}-seed{config.seed}", resume=resume, quiet=quiet)
     meta: dict[str, Any] = {"target": target, **config.to_json(), "spec_toml": tgt.spec.to_toml()}
     learner = get_learner(

@@ -46,6 +46,8 @@ class RunConfig:
     avoid_k: int = _opt(10, "AvoidRefine's tail length k")
     margin: float = _opt(0.5, "grow each hull by this much (sound: intersected with the original)")
     seed: int = _opt(0, "makes the run reproducible")
+    layout: int = _opt(-1, "layout of scenarios generated per seed, e.g. random100 (-1: --seed)")
+    edge_horizon: int = _opt(0, "most steps per edge (0: the environment's horizon)")
     threads: int = _opt(1, "torch threads (1 is fastest for small MLPs on few cores)")
 
     def __post_init__(self) -> None:
@@ -56,7 +58,7 @@ class RunConfig:
         for key in ("timesteps", "n_eval", "threads"):
             if getattr(self, key) < 1:
                 raise _error(f"{key} must be >= 1, got {getattr(self, key)}")
-        for key in ("patience", "avoid_k", "max_refinements"):
+        for key in ("patience", "avoid_k", "max_refinements", "edge_horizon"):
             if getattr(self, key) < 0:
                 raise _error(f"{key} must be >= 0, got {getattr(self, key)}")
         if self.ppo not in PPO_CONFIGS:
@@ -82,6 +84,7 @@ class RunConfig:
             shaping=self.shaping,
             deterministic=self.deterministic,
             patience=self.patience or None,
+            edge_horizon=self.edge_horizon or None,
         )
 
     def refine_config(self) -> RefineConfig:
@@ -94,6 +97,10 @@ class RunConfig:
             max_refinements=self.max_refinements,
             seed=self.seed,
         )
+
+    @property
+    def layout_seed(self) -> int:
+        return self.seed if self.layout < 0 else self.layout
 
     def replace(self, **changes: Any) -> RunConfig:
         return dataclasses.replace(self, **changes)

@@ -1,0 +1,255 @@
+"""Every experiment of the AutoSpec paper, one command each, through the library's run API.
+
+    python benchmarks/experiments.py nine       # reach9, avoid9, add9, past9, or9
+    python benchmarks/experiments.py hundred    # hand-made 100 rooms: DiRL and LSTS, +/- AutoSpec
+    python benchmarks/experiments.py random100  # randomized 100 rooms, layouts = generator seeds
+    python benchmarks/experiments.py panda      # the Panda arm behind an invisible wall
+    python benchmarks/experiments.py dirl       # DiRL's own 9/16-rooms specs, 150 and 21 steps
+    python benchmarks/experiments.py table      # the README table from the JSON files
+
+Options: ``--seeds 0-4``, ``--layouts 0-4`` (random100), ``--budgets 80000,100000,120000``
+(timesteps per edge; a run is trained from scratch at each budget, as the paper's curves),
+``--n-eval`` (paper: 1000), ``--max-refinements``, ``--quick`` (tiny budgets, for the tests).
+Each run is one ``refine.app.run_target`` call: DiRL (or LSTS) learns the coarse spec, then
+the verified refinement loop runs (``--baseline``: no refinement, the learner alone). Per run
+the JSON row has the initial and final product of edge estimates along the best path and the
+measured end-to-end success, each with its 95% interval, the accepted procedures, PPO
+timesteps, wall-clock seconds and the load average. A run whose graph has no path with
+positive estimates reports "not measured" instead of 0.000 [0.000, 1.000].
+
+Results: ``benchmarks/results/experiments_<name>.json`` (rows are added as runs finish, so a
+long sweep can be interrupted and continued with the same command) and a PNG per experiment.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # run from a checkout
+RESULTS = ROOT / "benchmarks" / "results"
+
+NINE = ("reach9", "avoid9", "add9", "past9", "or9")
+INTENDED = {
+    "reach9": "seq_refine",
+    "avoid9": "seq_refine",
+    "add9": "add_refine",
+    "past9": "past_refine",
+    "or9": "or_refine",
+}
+DIRL = [f"dirl9:spec{k}" for k in (3, 4, 5)] + ["dirl16:spec3"]
+EXPERIMENTS = ("nine", "hundred", "random100", "panda", "dirl")
+
+
+def _range(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        out += list(range(int(a), int(b or a) + 1))
+    return out
+
+
+def _estimate(result: Any) -> dict[str, Any]:
+    if result.best_path is None:
+        return {"measured": False, "note": "not measured: no path with positive estimates"}
+    e2e = result.end_to_end
+    return {
+        "measured": True,
+        "best_path": list(result.best_path),
+        "product": round(result.product, 4),
+        "product_ci": [round(v, 4) for v in result.product_ci],
+        "end_to_end": None if e2e is None else round(e2e.p_hat, 4),
+        "end_to_end_ci": [round(v, 4) for v in result.end_to_end_ci],
+        "end_to_end_n": 0 if e2e is None else e2e.n,
+    }
+
+
+def run_one(target: str, out: Path, config: Any, tag: dict[str, Any]) -> dict[str, Any]:
+    """One AutoSpec run of ``target`` into ``out``; its row."""
+    import shutil
+
+    from refine.app import run_target
+
+    if out.exists():
+        shutil.rmtree(out)
+    load0 = os.getloadavg()
+    t0 = time.perf_counter()
+    run = run_target(target, config, out, quiet=True, progress=False)
+    seconds = time.perf_counter() - t0
+    steps = sum(a.timesteps for a in run.attempts) + run.initial.total_timesteps
+    return {
+        **tag,
+        "target": target,
+        "config": config.to_json(),
+        "initial": _estimate(run.initial),
+        "final": _estimate(run.result),
+        "accepted": [s.procedure for s in run.steps],
+        "rejected_by_verification": sum(not a.verified for a in run.attempts),
+        "stop_reason": run.stop_reason,
+        "timesteps": steps,
+        "seconds": round(seconds, 1),
+        "load_average": [round(v, 2) for v in (*load0, *os.getloadavg())],
+        "run_dir": str(out),
+    }
+
+
+def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, Any]]]:
+    """(target, RunConfig overrides, row tag) for every run of the experiment."""
+    seeds = _range(args.seeds)
+    budgets = [int(b) for b in args.budgets.split(",")]
+    runs: list[tuple[str, dict[str, Any], dict[str, Any]]] = []
+    base = {"n_eval": args.n_eval, "max_refinements": args.max_refinements}
+    if args.baseline:
+        base["max_refinements"] = 0
+    if args.quick:
+        base["timesteps"] = budgets[0]
+    if args.experiment == "nine":
+        for name in NINE:
+            for s in seeds:
+                runs.append((name, {**base, "seed": s}, {"intended": INTENDED[name]}))
+    elif args.experiment in ("hundred", "panda"):
+        target = "hundred" if args.experiment == "hundred" else "panda_wall"
+        for b in budgets:
+            for s in seeds:
+                runs.append(
+                    (target, {**base, "seed": s, "timesteps": b, "learner": args.learner}, {})
+                )
+    elif args.experiment == "random100":
+        for layout in _range(args.layouts):
+            for b in budgets:
+                for s in seeds:
+                    over = {**base, "seed": s, "layout": layout, "timesteps": b}
+                    runs.append(("random100", over, {"layout": layout}))
+    elif args.experiment == "dirl":
+        for spec in DIRL:
+            for horizon in (0, 21):
+                for s in seeds:
+                    runs.append(
+                        (
+                            _dirl_file(spec),
+                            {**base, "seed": s, "edge_horizon": horizon},
+                            {"spec": spec, "edge_horizon": horizon or "environment's"},
+                        )
+                    )
+    return runs
+
+
+def _dirl_file(spec: str) -> str:
+    from envs.scenarios import get_scenario
+
+    name, key = spec.split(":")
+    return str(get_scenario(name).spec_paths[key])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument(
+        "experiment", choices=("nine", "hundred", "random100", "panda", "dirl", "table")
+    )
+    ap.add_argument("--seeds", default="0-4")
+    ap.add_argument("--layouts", default="0-4")
+    ap.add_argument("--budgets", default="80000,100000,120000")
+    ap.add_argument("--learner", default="dirl", choices=("dirl", "lsts"))
+    ap.add_argument("--n-eval", type=int, default=1000)
+    ap.add_argument("--max-refinements", type=int, default=10)
+    ap.add_argument("--baseline", action="store_true", help="the learner alone, no refinement")
+    ap.add_argument("--quick", action="store_true", help="tiny budgets (tests)")
+    ap.add_argument("--only", nargs="*", default=None, help="only these targets (nine, dirl)")
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--runs", type=Path, default=Path("runs/experiments"))
+    args = ap.parse_args(argv)
+    if args.experiment == "table":
+        print(table())
+        return 0
+    if args.quick:
+        args.budgets, args.n_eval, args.max_refinements = "4096", 16, 1
+    from refine.config import RunConfig
+    from spectrl.atomic import atomic_write_text
+
+    name = (
+        args.experiment
+        + ("_baseline" if args.baseline else "")
+        + (f"_{args.learner}" if args.learner != "dirl" else "")
+    )
+    out = args.out or RESULTS / f"experiments_{name}.json"
+    doc = json.loads(out.read_text()) if out.exists() and not args.quick else {"rows": []}
+    done = {json.dumps([r["target"], r["config"]], sort_keys=True) for r in doc["rows"]}
+    for target, over, tag in plan(args):
+        if args.only and not any(o in target for o in args.only):
+            continue
+        config = RunConfig(**over)
+        key = json.dumps([target, config.to_json()], sort_keys=True)
+        if key in done:
+            continue
+        run_dir = args.runs / name / f"{Path(target).stem}-{len(doc['rows'])}"
+        row = run_one(target, run_dir, config, tag)
+        doc["rows"].append(row)
+        doc.update(experiment=name, machine=platform.platform(), cpus=os.cpu_count())
+        atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
+        fin = row["final"]
+        print(
+            f"{target} {tag} seed {config.seed}: final end-to-end "
+            f"{fin.get('end_to_end', 'not measured')} in {row['seconds']} s",
+            flush=True,
+        )
+    _plot(doc, out.with_suffix(".png"))
+    return 0
+
+
+def _plot(doc: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = doc["rows"]
+    if not rows:
+        return
+    labels = [f"{Path(r['target']).stem}\n{r['config']['seed']}" for r in rows]
+    before = [r["initial"].get("end_to_end") or 0.0 for r in rows]
+    after = [r["final"].get("end_to_end") or 0.0 for r in rows]
+    fig, ax = plt.subplots(figsize=(max(6, 0.5 * len(rows)), 3.5))
+    x = range(len(rows))
+    ax.bar([i - 0.2 for i in x], before, 0.4, label="coarse spec (learner alone)")
+    ax.bar([i + 0.2 for i in x], after, 0.4, label="after AutoSpec")
+    ax.set_xticks(list(x), labels, fontsize=6)
+    ax.set_ylabel("end-to-end success")
+    ax.set_ylim(0, 1)
+    ax.set_title(doc.get("experiment", ""))
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _fmt(e: dict[str, Any]) -> str:
+    return f"{e['end_to_end']:.3f}" if e.get("measured") else "not measured"
+
+
+def table() -> str:
+    lines = [
+        "| experiment | run | end-to-end before → after | product after | accepted | s |",
+        "|---|---|---|---|---|---|",
+    ]
+    for f in sorted(RESULTS.glob("experiments_*.json")):
+        doc = json.loads(f.read_text())
+        for r in doc["rows"]:
+            a, b = r["initial"], r["final"]
+            run = f"{Path(r['target']).stem} seed {r['config']['seed']}"
+            lines.append(
+                f"| {doc['experiment']} | {run} | {_fmt(a)} → {_fmt(b)} | "
+                f"{b.get('product', '-')} | {', '.join(r['accepted']) or '-'} | "
+                f"{r['seconds']:.0f} |"
+            )
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,39 @@
+"""The paper's experiments run from one command each; here at tiny budgets, on a randomized
+100-rooms layout that no benchmark uses, so nothing is tuned to the benchmark's layouts."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import experiments
+
+pytestmark = pytest.mark.slow
+
+
+def test_nine_rooms_quick(tmp_path: Path) -> None:
+    out = tmp_path / "nine.json"
+    argv = ["nine", "--quick", "--seeds", "0", "--only", "reach9", "--out", str(out)]
+    assert experiments.main([*argv, "--runs", str(tmp_path / "runs")]) == 0
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["target"] == "reach9" and row["config"]["timesteps"] == 4096
+    for when in ("initial", "final"):
+        est = row[when]
+        assert est["measured"] is False or 0.0 <= est["end_to_end"] <= 1.0
+    assert out.with_suffix(".png").exists()
+
+
+def test_random100_quick_on_an_unseen_layout(tmp_path: Path) -> None:
+    out = tmp_path / "r100.json"
+    argv = ["random100", "--quick", "--seeds", "0", "--layouts", "917", "--out", str(out)]
+    assert experiments.main([*argv, "--runs", str(tmp_path / "runs")]) == 0
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["layout"] == 917 and row["config"]["layout"] == 917
+    # no path is reported as not measured, never as 0.000 [0.000, 1.000]
+    for when in ("initial", "final"):
+        est = row[when]
+        assert est["measured"] or "not measured" in est["note"]
