@@ -314,18 +314,26 @@ def place_waypoints(route: Route, path: FloatArray, max_hop: int, half: FloatArr
     """Waypoints along ``path`` (a shortcut route of cell representatives). From each waypoint
     the next one is the farthest later path point, at most ``max_hop`` points on, that the
     whole box around it sees over explored space (:func:`_sees`): a policy heading straight
-    for the next waypoint is then not stopped by a wall it cannot see. The path's last point
-    (in the target) is not a waypoint. ``(k, dim)``, possibly empty."""
+    for the next waypoint is then not stopped by a wall it cannot see. Where no point is seen
+    from the whole box, the farthest one seen from its centre; a waypoint always lies outside
+    the previous one's box, so no hop is empty. The path's last point (in the target) is not a
+    waypoint. ``(k, dim)``, possibly empty."""
     out: list[FloatArray] = []
     i, m = 0, len(path) - 1
     box = np.zeros_like(half)  # the route's first point is one start state, not a box
     sight = route.archive.sight()
     while True:
-        j = i + 1
-        for k in range(min(m, i + max_hop), i + 1, -1):
-            if _sees(sight, path[i], path[k], box):
-                j = k
-                break
+        ahead = [
+            k
+            for k in range(i + 1, min(m, i + max_hop) + 1)
+            if k == m or np.any(np.abs(path[k] - path[i]) > half)
+        ]
+        if not ahead:
+            break
+        j = next((k for k in reversed(ahead) if _sees(sight, path[i], path[k], box)), None)
+        if j is None:
+            zero = np.zeros_like(half)
+            j = next((k for k in reversed(ahead) if _sees(sight, path[i], path[k], zero)), ahead[0])
         if j >= m:
             break
         out.append(path[j])
