@@ -43,6 +43,7 @@ class RunConfig:
     shaping: str = _opt("center", "edge reward: progress to the target's centre, or to the region")
     deterministic: bool = _opt(False, "evaluate with deterministic actions (default: sample)")
     patience: int = _opt(0, "stop an edge after this many checks without improvement (0: never)")
+    restarts: int = _opt(0, "retrain an edge that reached its target but not 0.98 from new seeds")
     avoid_k: int = _opt(10, "AvoidRefine's tail length k")
     margin: float = _opt(0.5, "grow each hull by this much (sound: intersected with the original)")
     seed: int = _opt(0, "makes the run reproducible")
@@ -58,7 +59,7 @@ class RunConfig:
         for key in ("timesteps", "n_eval", "threads"):
             if getattr(self, key) < 1:
                 raise _error(f"{key} must be >= 1, got {getattr(self, key)}")
-        for key in ("patience", "avoid_k", "max_refinements", "edge_horizon"):
+        for key in ("patience", "avoid_k", "max_refinements", "edge_horizon", "restarts"):
             if getattr(self, key) < 0:
                 raise _error(f"{key} must be >= 0, got {getattr(self, key)}")
         if self.ppo not in PPO_CONFIGS:
@@ -85,6 +86,7 @@ class RunConfig:
             deterministic=self.deterministic,
             patience=self.patience or None,
             edge_horizon=self.edge_horizon or None,
+            restarts=self.restarts,
         )
 
     def refine_config(self) -> RefineConfig:

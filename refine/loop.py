@@ -322,8 +322,10 @@ class RefinementRun:
         assert self.config.explore is not None
         ro = self.result.rollouts[e]
         seed = edge_seed(self.config.seed, e, f"explore{len(self.chain.steps)}")
+        # the route that is missing starts where the runs fail
+        runs = [t for t, ok in zip(ro.trajectories, ro.success, strict=True) if not ok]
         out = explore_refine(
-            self.graph, e, list(ro.trajectories), self.factory, self.config.explore, seed
+            self.graph, e, runs or list(ro.trajectories), self.factory, self.config.explore, seed
         )
         if isinstance(out, CannotRefine):
             self.log(f"  {out.procedure}: cannot refine ({out.reason})")

@@ -279,3 +279,30 @@ def test_jobs_and_policies_pickle(nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFa
     b = evaluate(back, f, pol2, 8, "x")
     assert np.array_equal(a.success, b.success)
     assert all(np.array_equal(s, t) for s, t in zip(a.trajectories, b.trajectories, strict=True))
+
+
+def test_an_edge_short_of_stop_at_is_retrained_and_the_best_attempt_kept(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from refine.learn.callbacks import Check
+
+    g, f = nine
+    e = ("START", "R20")
+    outcomes = iter([0.4, 0.9, 0.7])  # best checks of attempts 0, 1, 2
+
+    def fake_train(self: EdgeTrainer, callback: object) -> object:
+        self.timesteps += 1000
+        self.checks.append(Check(1000, next(outcomes), 1))
+        return self.policy
+
+    monkeypatch.setattr(EdgeTrainer, "train", fake_train)
+    s = Session("dirl", g, f, tiny_config(restarts=2))
+    s.set_starts("START", None)
+    s.train(e)
+    kept = s.trainers[e]
+    assert kept.attempt == 1 and kept.best == 0.9  # the best of the three attempts
+    assert s.timesteps[e] == 3000  # every attempt's work is counted
+    seeds = {EdgeTrainer(s.job(e), f, a).policy.seed for a in range(3)}
+    assert len(seeds) == 3  # each attempt trains from its own seed
+    with pytest.raises(LearnError, match="restarts"):
+        LearnConfig(restarts=-1)

@@ -29,6 +29,8 @@ class LearnConfig:
       training episode reaching the target: with ``fast32``, ``R20 -> R22`` first succeeded in a
       check after 32k timesteps with zero training hits, so 24k cut it off on 4 of 5 seeds of
       benchmarks/dirl_rooms.py; 48k (six checks of 8192) did not.
+    * ``restarts``: an edge whose best check reached its target but not ``stop_at`` is
+      trained again from another seed, at most this many times; the best attempt is kept.
     * ``keep_best``: when an edge stops below its best check estimate (patience, budget),
       restore the parameters of the best check (the deterministic policy of a small-batch PPO
       can swing between checks); the reported estimate is still a fresh ``n_eval`` evaluation.
@@ -49,6 +51,7 @@ class LearnConfig:
     patience: int | None = 8
     give_up: int | None = 49_152
     keep_best: bool = True
+    restarts: int = 0
     n_eval: int = 1000
     n_path_eval: int = 1000
     edge_horizon: int | None = None
@@ -74,6 +77,8 @@ class LearnConfig:
             raise LearnError(f"LearnConfig.stop_at must be in (0, 1], got {self.stop_at}")
         if self.give_up is not None and self.give_up < 1:
             raise LearnError(f"LearnConfig.give_up must be >= 1, got {self.give_up}")
+        if not isinstance(self.restarts, int) or self.restarts < 0:
+            raise LearnError(f"LearnConfig.restarts must be an integer >= 0, got {self.restarts}")
         if self.patience is not None and self.patience < 1:
             raise LearnError(f"LearnConfig.patience must be >= 1, got {self.patience}")
         get_config(self.ppo)

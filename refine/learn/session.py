@@ -190,10 +190,23 @@ class Session:
         return check.p_hat
 
     def train(self, edge: EdgeKey) -> EdgePolicy:
-        """Train ``edge`` from its source's start pool until a stopping rule fires."""
+        """Train ``edge`` from its source's start pool until a stopping rule fires; an edge
+        that reached its target but not ``stop_at`` is trained again from other seeds, up to
+        ``restarts`` times, and the attempt with the best check is kept (PPO's outcome on one
+        edge varies widely between seeds)."""
         tr, log = self.trainer(edge), self._logger(edge)
         before = tr.timesteps
         tr.train(CallbackList([*stopping_rules(self.config), *log.callbacks]))
+        stop = 1.0 if self.config.stop_at is None else self.config.stop_at
+        for attempt in range(1, self.config.restarts + 1):
+            if tr.best >= stop or tr.best == 0.0:
+                break
+            fresh = EdgeTrainer(self.job(edge), self.factory, attempt)
+            fresh.train(CallbackList([*stopping_rules(self.config), Progress(self.bar)]))
+            keep, drop = (fresh, tr) if fresh.best > tr.best else (tr, fresh)
+            keep.absorb(drop)
+            tr = self.trainers[edge] = keep
+            self.policies[edge] = tr.policy
         self._count(edge, tr, tr.timesteps - before)
         return tr.policy
 

@@ -27,9 +27,11 @@ from refine.learn.rollouts import EdgeRollouts
 class EdgeTrainer:
     """The PPO model of one edge and its training books (timesteps, checks, training hits)."""
 
-    def __init__(self, job: EdgeJob, factory: EdgeEnvFactory) -> None:
+    def __init__(self, job: EdgeJob, factory: EdgeEnvFactory, attempt: int = 0) -> None:
         self.job = job
         self.factory = factory
+        #: restarts of the same edge train from other seeds
+        self.attempt = attempt
         self.timesteps = 0
         self.train_hits = 0
         self.checks: list[Check] = []
@@ -50,7 +52,7 @@ class EdgeTrainer:
 
     def _new_policy(self) -> EdgePolicy:
         job, ppo = self.job, self.job.config.ppo_config
-        seed = job.seed("train")
+        seed = job.seed("train" if self.attempt == 0 else f"train{self.attempt}")
         starts = job.prefix if job.prefix is not None else job.sampler(self.factory)
         # a replaying factory also takes a prefix as its starts (envs.edge)
         make: Callable[..., VecEnv] = self.factory.make
@@ -68,6 +70,16 @@ class EdgeTrainer:
         return EdgePolicy(
             job.edge, model, ppo, t.target_point, job.horizon, t.params(), 0, seed, scaler
         )
+
+    @property
+    def best(self) -> float:
+        return max((c.p_hat for c in self.checks), default=0.0)
+
+    def absorb(self, other: EdgeTrainer) -> None:
+        """Count the work of a discarded attempt at the same edge."""
+        self.timesteps += other.timesteps
+        self.seconds += other.seconds
+        self.eval_steps += other.eval_steps
 
     def never_reached(self) -> bool:
         """Whether no training episode and no check rollout has reached the target."""
