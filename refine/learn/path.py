@@ -11,6 +11,7 @@ import numpy as np
 from envs.edge import EdgeEnvFactory
 from envs.types import BoolArray, FloatArray
 from refine.learn.rollouts import BatchPolicy
+from refine.learn.seeding import seeded
 from refine.learn.stats import wilson_interval
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey, satisfies
@@ -71,31 +72,32 @@ def run_path(
     starts = np.asarray(factory.initial_states(rng, n), dtype=np.float64)
     tps = np.array([np.asarray(target_points[e], np.float64) for e in edges])
     total = edge_horizon * k
-    venv = factory.make(
-        n, task=None, starts=starts, target=tps[0], seed=seed, max_episode_steps=total + 1
-    )
     targets = [graph.vertices[e[1]] for e in edges]
     follow = PathFollower(targets, [graph.edges[e] for e in edges], [edge_horizon] * k, n)
     end = np.full(n, total, dtype=np.int64)
     S = np.empty((total + 1, n, starts.shape[1]))
-    try:
-        venv.reset()
-        S[0] = factory.states(venv)
-        for t in range(total + 1):
-            end[follow.observe(S[t])] = t
-            if not follow.alive.any() or t == total:
-                break
-            obs = factory.set_targets(venv, tps[np.minimum(follow.segment, k - 1)])
-            act = np.zeros((n, *np.shape(venv.action_space.sample())), dtype=np.float32)
-            for i, e in enumerate(edges):
-                m = follow.on(i)
-                if m.any():
-                    act[m] = policies[e].act(obs[m], deterministic)
-            venv.step(act)
-            S[t + 1] = factory.states(venv)
-            follow.tick()
-    finally:
-        venv.close()
+    with seeded(seed):  # the policies' action draws depend on this run alone
+        venv = factory.make(
+            n, task=None, starts=starts, target=tps[0], seed=seed, max_episode_steps=total + 1
+        )
+        try:
+            venv.reset()
+            S[0] = factory.states(venv)
+            for t in range(total + 1):
+                end[follow.observe(S[t])] = t
+                if not follow.alive.any() or t == total:
+                    break
+                obs = factory.set_targets(venv, tps[np.minimum(follow.segment, k - 1)])
+                act = np.zeros((n, *np.shape(venv.action_space.sample())), dtype=np.float32)
+                for i, e in enumerate(edges):
+                    m = follow.on(i)
+                    if m.any():
+                        act[m] = policies[e].act(obs[m], deterministic)
+                venv.step(act)
+                S[t + 1] = factory.states(venv)
+                follow.tick()
+        finally:
+            venv.close()
     trajs = tuple(np.array(S[: int(end[j]) + 1, j]) for j in range(n))
     sat = np.array([satisfies(graph, z) for z in trajs], dtype=bool)
     return PathRollouts(tuple(path), trajs, sat, follow.completed.copy())

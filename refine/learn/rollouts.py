@@ -16,6 +16,7 @@ import numpy as np
 
 from envs.edge import BatchPolicy, EdgeEnvFactory, Prefix, ReplayEdgeEnvFactory
 from envs.types import BoolArray, FloatArray
+from refine.learn.seeding import seeded
 from refine.learn.stats import wilson_interval
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
@@ -168,39 +169,40 @@ def run_edge(
         raise LearnError("need at least one start state to roll out an edge")
     if horizon < 1:
         raise LearnError(f"the edge horizon must be >= 1 step, got {horizon}")
-    if replay is not None:
-        venv = cast(ReplayEdgeEnvFactory, factory).make(
-            n,
-            task=None,
-            starts=replay,
-            target=np.asarray(target_point),
-            seed=seed,
-            max_episode_steps=horizon + 1,
-        )
-    else:
-        venv = factory.make(
-            n,
-            task=None,
-            starts=starts,
-            target=np.asarray(target_point),
-            seed=seed,
-            max_episode_steps=horizon + 1,
-        )
-    try:
-        obs = np.asarray(venv.reset(), dtype=np.float32)
-        S = np.empty((horizon + 1, n, starts.shape[1]))
-        S[0] = factory.states(venv)
-        done = target.contains(S[0]) | ~safe.contains(S[0])
-        last = horizon
-        for t in range(1, horizon + 1):
-            act = policy.act(obs, deterministic)
-            out = venv.step(act)
-            obs = np.asarray(out[0], dtype=np.float32)
-            S[t] = factory.states(venv)
-            done |= target.contains(S[t]) | ~safe.contains(S[t])
-            if done.all():
-                last = t
-                break
-    finally:
-        venv.close()
+    with seeded(seed):  # the policies' action draws depend on this run alone
+        if replay is not None:
+            venv = cast(ReplayEdgeEnvFactory, factory).make(
+                n,
+                task=None,
+                starts=replay,
+                target=np.asarray(target_point),
+                seed=seed,
+                max_episode_steps=horizon + 1,
+            )
+        else:
+            venv = factory.make(
+                n,
+                task=None,
+                starts=starts,
+                target=np.asarray(target_point),
+                seed=seed,
+                max_episode_steps=horizon + 1,
+            )
+        try:
+            obs = np.asarray(venv.reset(), dtype=np.float32)
+            S = np.empty((horizon + 1, n, starts.shape[1]))
+            S[0] = factory.states(venv)
+            done = target.contains(S[0]) | ~safe.contains(S[0])
+            last = horizon
+            for t in range(1, horizon + 1):
+                act = policy.act(obs, deterministic)
+                out = venv.step(act)
+                obs = np.asarray(out[0], dtype=np.float32)
+                S[t] = factory.states(venv)
+                done |= target.contains(S[t]) | ~safe.contains(S[t])
+                if done.all():
+                    last = t
+                    break
+        finally:
+            venv.close()
     return make_rollouts(edge, S[: last + 1], target, safe, horizon)

@@ -22,6 +22,7 @@ from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
 from refine.learn.policy import EdgePolicy
 from refine.learn.ppo import ObsScaler, ScaledVecEnv, make_ppo
 from refine.learn.rollouts import EdgeRollouts
+from refine.learn.seeding import RngStreams
 
 
 class EdgeTrainer:
@@ -35,7 +36,10 @@ class EdgeTrainer:
         self.checks: list[Check] = []
         self.seconds = 0.0
         self.eval_steps = 0
-        self.policy = self._new_policy()
+        #: this trainer's own global streams (PPO's seeding, action draws, minibatch shuffles)
+        self.rng = RngStreams(job.seed("train"))
+        with self.rng.active():
+            self.policy = self._new_policy()
 
     def _counting(self) -> TaskFn:
         """The edge task, also counting the training episodes that reach the target."""
@@ -84,7 +88,8 @@ class EdgeTrainer:
         t0 = time.perf_counter()
         model = self.policy.model
         before = model.num_timesteps
-        model.learn(total_timesteps=max(timesteps, 1), reset_num_timesteps=False)
+        with self.rng.active():  # independent of any other trainer's chunks in between
+            model.learn(total_timesteps=max(timesteps, 1), reset_num_timesteps=False)
         done = model.num_timesteps - before
         self.policy.timesteps += done
         self.timesteps += done
