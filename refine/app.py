@@ -1,22 +1,40 @@
-"""What ``python -m refine run`` does: resolve the target, learn, refine, verify, export."""
+"""What ``python -m refine run`` does: resolve the target, learn, refine, verify, export.
+
+:func:`run_target` creates the run directory (or opens it with ``resume``), learns the coarse
+specification (a checkpoint after every trained edge), runs the verified refinement loop (a
+checkpoint after every accepted step) and finishes: a last checkpoint, the pictures, the export
+re-checked. A resumed run restores its options, chain, policies and books from the committed
+checkpoint; every evaluation is seeded from its own ``(seed, edge, salt)``
+(:mod:`refine.learn.seeding`), so re-evaluating the saved policies gives the checkpoint's numbers
+and the resumed run continues as the uninterrupted one would have. Everything is reported
+through :mod:`logging` (:mod:`refine.logs`); nothing is printed.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import logging
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from envs.edge import EdgeEnvFactory
-from refine.config import RunConfig
-from refine.learn import Learner, LearnResult, get_learner
+from refine.book import RunBook
+from refine.config import DEFAULT_SCENARIO, RESUMABLE, RunConfig
+from refine.learn import EdgePolicy, LearnConfig, LearnResult, get_learner
+from refine.learn.policy import edge_tag
+from refine.logs import run_log
 from refine.loop import AcceptedStep, Attempt, RefinementRun, RunHooks
 from refine.plots import plot_refinement, plot_success
-from refine.run import RunDir
+from refine.run import Checkpoint, RunDir, RunDirError, read_options
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
 from spectrl.specfile import Spec, load_spec
 from verify import checker
 from verify.export import CertifiedChain
+
+LOG = logging.getLogger(__name__)
 
 
 @dataclass
@@ -55,117 +73,328 @@ def resolve(target: str, seed: int = 0) -> Target:
     return Target(name, spec, spec.compile(), edge_env_factory(env, initial=initial, **extra))
 
 
-class RunDirHooks(RunHooks):
-    """Checkpoints the run directory after every attempt and accepted step."""
+def default_out(target: str, seed: int) -> Path:
+    """``runs/<name>-seed<seed>``, with the name :func:`resolve` gives the target."""
+    path = Path(target)
+    name = path.stem if target.endswith(".toml") or path.exists() else target.replace("/", "_")
+    return Path("runs") / f"{name}-seed{seed}"
 
-    def __init__(self, run: RunDir, meta: dict[str, Any], factory: EdgeEnvFactory) -> None:
-        self.run = run
-        self.meta = meta
-        self.bounds = getattr(factory, "bounds", None)
-        self.background = _background(factory)
+
+class LabelledLearner:
+    """The run's learner, giving every learn call its own TensorBoard directory: ``coarse``,
+    ``resume-step<k>``, or ``step<k>.<i>-<procedure>`` for the i-th candidate of step k."""
+
+    def __init__(self, name: str, config: LearnConfig, tensorboard: Path | None) -> None:
+        self.name = name
+        self.config = config
+        self.tensorboard = tensorboard
+        self.label = "coarse"
+        #: set once the loop exists: a learn call during a verified attempt is that candidate's
+        self.run: RefinementRun | None = None
+        #: the labels of the learn calls finished in this process
+        self.labels: list[str] = []
+
+    def learn(
+        self,
+        graph: AbstractGraph,
+        factory: EdgeEnvFactory,
+        *,
+        reuse: Mapping[EdgeKey, Any] | None = None,
+        on_edge: Any = None,
+    ) -> LearnResult:
+        label = self._label()
+        cfg = self.config
+        if self.tensorboard is not None:
+            cfg = cfg.replace(log_dir=str(self.tensorboard / label))
+        out = get_learner(self.name, cfg).learn(graph, factory, reuse=reuse, on_edge=on_edge)
+        self.labels.append(label)
+        return out
+
+    def _label(self) -> str:
+        atts = self.run.attempts if self.run is not None else []
+        if atts and atts[-1].verified and atts[-1].p_after is None:  # being trained now
+            a = atts[-1]
+            i = sum(1 for b in atts if b.step == a.step)
+            return f"step{a.step}.{i}-{a.procedure}"
+        return self.label
+
+
+@dataclass
+class _Run:
+    """One process's work on a run directory."""
+
+    run: RunDir
+    book: RunBook
+    tgt: Target
+    meta: dict[str, Any]
+    learner: LabelledLearner
+
+    def commit(
+        self,
+        phase: str,
+        chain: CertifiedChain,
+        policies: dict[EdgeKey, EdgePolicy],
+        tried: set[EdgeKey] | None = None,
+        attempts: list[Attempt] | None = None,
+        partial: tuple[str, ...] = (),
+    ) -> Path:
+        labels = [*self.book.tensorboard, *self.learner.labels, *partial]
+        s = self.run.seconds()
+        state = self.book.state(phase, tried or (), attempts or (), labels, s)
+        summary = self.book.summary(chain, attempts or (), s)
+        return self.run.commit(chain, self.meta, policies, state, summary)
+
+
+class RunDirHooks(RunHooks):
+    """Keeps the summary current after every attempt; checkpoints every accepted step."""
+
+    def __init__(self, ctx: _Run, initial: LearnResult) -> None:
+        self.ctx = ctx
+        self.bounds = getattr(ctx.tgt.factory, "bounds", None)
+        self.background = _background(ctx.tgt.factory)
+        #: the result the next accepted step refines (its weak edge's runs justify the step)
+        self.before = initial
 
     def on_attempt(self, run: RefinementRun, attempt: Attempt) -> None:
-        self.run.write_summary(run.chain, run.attempts, self.meta)
+        c = self.ctx
+        c.run.write_summary(c.book.summary(run.chain, run.attempts, c.run.seconds()))
 
     def on_accept(self, run: RefinementRun, step: AcceptedStep) -> None:
-        ch = run.chain
-        self.run.record(f"step {step.index}: {step.procedure}", run.result)
+        c, ch = self.ctx, run.chain
+        c.book.record(f"step {step.index}: {step.procedure}", run.result)
         if self.bounds is not None:
             plot_refinement(
                 ch.graphs[-2],
                 ch.graphs[-1],
-                self.run.path / f"regions_step{step.index}.png",
+                c.run.path / f"regions_step{step.index}.png",
                 self.bounds,
                 f"step {step.index}: {step.description}",
                 self.background,
+                coords=c.tgt.spec.coords,
+                evidence=self.before.rollouts.get(step.edge),
+                procedure=step.procedure,
             )
-        self.run.save(ch, run.result, run.attempts, run.tried, self.meta)
-        self.run.log(
-            f"checkpoint: {self.run.path / 'certified.json'} ({step.index} verified steps)"
-        )
+        self.before = run.result
+        where = c.commit("refine", ch, run.result.policies, run.tried, run.attempts)
+        LOG.info("checkpoint %s: %d verified steps (%s)", where.name, step.index, c.run.path)
 
 
 def run_target(
-    target: str,
-    config: RunConfig,
-    out: Path | None,
+    target: str | None = None,
+    config: RunConfig | None = None,
+    out: str | Path | None = None,
     *,
     resume: bool = False,
-    quiet: bool = False,
-    progress: bool = True,
+    progress: bool = False,
 ) -> RefinementRun:
-    """Run AutoSpec on ``target`` (see :func:`resolve`) into the run directory ``out``."""
-    tgt = resolve(target, config.seed)
-    run = RunDir(out or Path("runs") / f"{tgt.name}-seed{config.seed}", resume=resume, quiet=quiet)
-    meta: dict[str, Any] = {"target": target, **config.to_json(), "spec_toml": tgt.spec.to_toml()}
-    learner = get_learner(
-        config.learner,
-        config.learn_config(log_dir=str(run.path / "tensorboard"), progress=progress),
-    )
-    if resume and run.has_state():
-        chain, policies, tried = run.load()
-        run.log(
-            f"resuming {run.path}: {len(chain.steps)} verified refinements so far; "
-            f"re-evaluating {len(policies)} saved policies"
-        )
-        initial = learner.learn(chain.current, tgt.factory, reuse=policies)
+    """Run AutoSpec on ``target`` (see :func:`resolve`) into the run directory ``out``
+    (default ``runs/<target>-seed<seed>``). With ``resume``, continue the run in ``out``: its
+    target and options are the ones it was started with; ``config`` may differ from them only
+    in :data:`~refine.config.RESUMABLE` options (anything else raises :class:`RunDirError`)."""
+    changed: dict[str, tuple[Any, Any]] = {}
+    if resume:
+        target, config, path, changed = _resumed(target, config, out)
+        run = RunDir.open(path)
+        tgt = resolve(target, config.seed)
+        if (run.path / "spec.toml").read_text(encoding="utf-8") != tgt.spec.to_toml():
+            raise RunDirError(
+                f"{target} is no longer the specification {run.path / 'spec.toml'} holds (the "
+                "spec or its scenario changed since the run started); it cannot be resumed"
+            )
+        if changed:
+            run.write_options(target, config)
     else:
-        run.write_text("spec.toml", tgt.spec.to_toml())
-        run.log(
-            f"AutoSpec on {target}: {len(tgt.graph.vertices)} vertices, "
-            f"{len(tgt.graph.edges)} edges; learner {config.learner}, p = {config.threshold}, "
-            f"{config.timesteps} timesteps per edge, seed {config.seed}"
-        )
+        target, config = target or DEFAULT_SCENARIO, config or RunConfig()
+        tgt = resolve(target, config.seed)
+        path = Path(out) if out is not None else default_out(target, config.seed)
+        run = RunDir.create(path, target, config, tgt.spec.to_toml())
+    learn = config.learn_config(progress=progress)
+    tb = run.path / "tensorboard"
+    ctx = _Run(
+        run,
+        RunBook(target, config, learn, tb),
+        tgt,
+        {"target": target, **config.to_json(), "spec_toml": tgt.spec.to_toml()},
+        LabelledLearner(config.learner, learn, tb),
+    )
+    with run_log(run.path / "refinement.log"):
+        try:
+            for k, (old, new) in changed.items():
+                LOG.info("resuming with --%s %s (the run started with %s)", _flag(k), new, old)
+            return _execute(ctx, config, resume)
+        finally:
+            ctx.book.close()
+
+
+def _execute(ctx: _Run, config: RunConfig, resume: bool) -> RefinementRun:
+    run, book, tgt = ctx.run, ctx.book, ctx.tgt
+    ckpt = run.checkpoint() if resume else None
+    _announce(ctx, config)
+    resumed = ckpt is not None and ckpt.phase == "refine"
+    if ckpt is not None and ckpt.phase == "refine":
+        book.restore(ckpt.state)
+        book.reset_tensorboard()
+        chain, tried = ckpt.chain, {(str(a), str(b)) for a, b in ckpt.state["tried"]}
+        initial = _reevaluate(ctx, ckpt)
+    else:
+        partial: dict[EdgeKey, EdgePolicy] = {}
+        if ckpt is not None:
+            book.restore(ckpt.state)
+            partial = ckpt.policies
+        elif resume:
+            LOG.info("resuming %s: no checkpoint yet, starting from the beginning", run.path)
+        book.reset_tensorboard(keep_partial=[f"coarse/{edge_tag(e)}" for e in partial])
         chain, tried = CertifiedChain(tgt.graph), set()
-        initial = _coarse(run, learner, tgt, resume)
-    if not run.history:
-        run.record("coarse", initial)
+        initial = _coarse(ctx, partial)
+        ctx.commit("refine", chain, initial.policies)
     refinement = RefinementRun(
         tgt.factory,
-        learner,
+        ctx.learner,
         config.refine_config(),
         chain,
         initial,
-        hooks=RunDirHooks(run, meta, tgt.factory),
-        log=run.log,
+        hooks=RunDirHooks(ctx, initial),
+        log=LOG.info,
         tried=tried,
+        resumed=resumed,
     )
-    run.save(chain, initial, [], refinement.tried, meta)
+    ctx.learner.run = refinement
     refinement.run()
-    _finish(run, refinement, meta)
+    _finish(ctx, refinement)
     return refinement
 
 
-def _coarse(run: RunDir, learner: Learner, tgt: Target, resume: bool) -> LearnResult:
-    """Learn the coarse spec, checkpointing every trained edge so that a killed run resumes
-    without retraining them."""
-    partial = run.load_partial() if resume else {}
-    if partial:
-        run.log(f"resuming the coarse learning: {len(partial)} edge policies already trained")
-    else:
-        run.log(f"learning the coarse specification with {learner.name} ...")
-
-    def on_edge(edge: EdgeKey, policy: Any) -> None:
-        partial[edge] = policy
-        run.save_partial(partial)
-
-    return learner.learn(tgt.graph, tgt.factory, reuse=dict(partial), on_edge=on_edge)
-
-
-def _finish(run: RunDir, refinement: RefinementRun, meta: dict[str, Any]) -> None:
-    chain = refinement.chain
-    run.save(chain, refinement.result, refinement.attempts, refinement.tried, meta)
-    _pictures(run, chain)
-    n = checker.check_export(chain.to_json(meta))
-    first, last = run.history[0], run.history[-1]
-    rejected = sum(not a.verified for a in refinement.attempts)
-    run.log(
-        f"done: {len(chain.steps)} verified refinements accepted, {rejected} candidates "
-        f"rejected by verification; end-to-end success {first['end_to_end']:.3f} -> "
-        f"{last['end_to_end']:.3f}; certified export re-checked ({n} obligations): "
-        f"{run.path / 'certified.json'}"
+def _announce(ctx: _Run, config: RunConfig) -> None:
+    g, b = ctx.tgt.graph, ctx.book.budget
+    LOG.info(
+        "AutoSpec on %s: %d vertices, %d edges; learner %s, p = %s, seed %d; run directory %s",
+        ctx.book.target,
+        len(g.vertices),
+        len(g.edges),
+        config.learner,
+        config.threshold,
+        config.seed,
+        ctx.run.path,
     )
-    run.log(f"verify it yourself: python -m refine --verify {run.path / 'certified.json'}")
+    if b["per_edge_at_most"] != b["timesteps_option"]:
+        LOG.info(
+            "budget: PPO trains in whole updates of %d steps, so --timesteps %d gives each edge "
+            "at most %d timesteps (summary.json records the timesteps actually trained)",
+            b["ppo_update"],
+            b["timesteps_option"],
+            b["per_edge_at_most"],
+        )
+    else:
+        LOG.info("budget: at most %d timesteps per edge", b["per_edge_at_most"])
+
+
+def _coarse(ctx: _Run, partial: dict[EdgeKey, EdgePolicy]) -> LearnResult:
+    """Learn the coarse spec, committing a checkpoint after every trained edge so that a killed
+    run resumes without retraining them."""
+    if partial:
+        LOG.info("resuming the coarse learning: %d edge policies already trained", len(partial))
+    else:
+        LOG.info("learning the coarse specification with %s ...", ctx.learner.name)
+    done = dict(partial)
+    chain = CertifiedChain(ctx.tgt.graph)
+
+    def on_edge(edge: EdgeKey, policy: EdgePolicy) -> None:
+        done[edge] = policy
+        ctx.commit("coarse", chain, done, partial=tuple(f"coarse/{edge_tag(e)}" for e in done))
+
+    ctx.learner.label = "coarse"
+    result = ctx.learner.learn(ctx.tgt.graph, ctx.tgt.factory, reuse=partial, on_edge=on_edge)
+    # the timesteps of the edges trained before the interruption count as well
+    earlier = sum(p.timesteps for p in partial.values())
+    ctx.book.record("coarse", result, result.total_timesteps + earlier)
+    return result
+
+
+def _reevaluate(ctx: _Run, ckpt: Checkpoint) -> LearnResult:
+    k = len(ckpt.chain.steps)
+    LOG.info(
+        "resuming %s: %d verified refinement steps so far; re-evaluating %d saved policies",
+        ctx.run.path,
+        k,
+        len(ckpt.policies),
+    )
+    ctx.learner.label = f"resume-step{k}"
+    result = ctx.learner.learn(ckpt.chain.current, ctx.tgt.factory, reuse=ckpt.policies)
+    last = ctx.book.history[-1] if ctx.book.history else None
+    if last is not None and (last["end_to_end"], last["product"]) != (
+        result.end_to_end_p,
+        result.product,
+    ):
+        LOG.warning(
+            "the re-evaluation gives end-to-end %.3f, product %.3f where the checkpoint has "
+            "%.3f, %.3f (another torch, numpy or --threads?); the run goes on from these",
+            result.end_to_end_p,
+            result.product,
+            last["end_to_end"],
+            last["product"],
+        )
+    return result
+
+
+def _resumed(
+    target: str | None, config: RunConfig | None, out: str | Path | None
+) -> tuple[str, RunConfig, Path, dict[str, tuple[Any, Any]]]:
+    """The target, options and directory of the run to resume, and the options ``config``
+    changes (only :data:`RESUMABLE` ones; any other change is refused)."""
+    seed = config.seed if config is not None else 0
+    path = Path(out) if out is not None else default_out(target or DEFAULT_SCENARIO, seed)
+    saved_target, saved = read_options(path)
+    if target is not None and target != saved_target:
+        raise RunDirError(
+            f"{path} is a run of {saved_target!r}, not {target!r}; resume it without naming "
+            "a target, or start a new run with another --out"
+        )
+    if config is None:
+        return saved_target, saved, path, {}
+    changed = {
+        f.name: (getattr(saved, f.name), getattr(config, f.name))
+        for f in dataclasses.fields(RunConfig)
+        if getattr(saved, f.name) != getattr(config, f.name)
+    }
+    refused = [k for k in changed if k not in RESUMABLE]
+    if refused:
+        was = ", ".join(f"--{_flag(k)} {changed[k][0]}" for k in refused)
+        new = ", ".join(f"--{_flag(k)} {changed[k][1]}" for k in refused)
+        raise RunDirError(
+            f"{path} was started with {was}; a resumed run keeps its options, so {new} is "
+            "refused (leave it out, or start a new run with another --out; "
+            f"{', '.join('--' + _flag(k) for k in RESUMABLE)} may change on resume)"
+        )
+    return saved_target, config, path, changed
+
+
+def _flag(name: str) -> str:
+    return name.replace("_", "-")
+
+
+def _finish(ctx: _Run, refinement: RefinementRun) -> None:
+    chain, book = refinement.chain, ctx.book
+    book.stop_reason = refinement.stop_reason
+    ctx.commit("refine", chain, refinement.result.policies, refinement.tried, refinement.attempts)
+    _pictures(ctx, chain)
+    n = checker.check_export(chain.to_json(ctx.meta))
+    first, last = book.history[0], book.history[-1]
+    summary = book.summary(chain, refinement.attempts, ctx.run.seconds())
+    rejected = sum(not a["verified"] for a in summary["refinements_tried"])
+    LOG.info(
+        "done (stopped: %s): %d verified refinements accepted, %d candidates rejected by "
+        "verification; end-to-end success %.3f -> %.3f; %d PPO timesteps trained; certified "
+        "export re-checked (%d obligations): %s",
+        refinement.stop_reason,
+        len(chain.steps),
+        rejected,
+        first["end_to_end"],
+        last["end_to_end"],
+        summary["timesteps_trained"],
+        n,
+        ctx.run.path / "certified.json",
+    )
+    LOG.info("verify it yourself: python -m refine --verify %s", ctx.run.path / "certified.json")
 
 
 def _background(factory: EdgeEnvFactory) -> Any:
@@ -177,10 +406,19 @@ def _background(factory: EdgeEnvFactory) -> Any:
     return lambda ax: draw_layout(layout, ax)
 
 
-def _pictures(run: RunDir, chain: CertifiedChain) -> None:
+def _pictures(ctx: _Run, chain: CertifiedChain) -> None:
     from spectrl.draw import draw_graph
 
-    plot_success(run.history, run.path / "success.png")
-    draw_graph(chain.current, run.path / "graph_final.png", title="refined abstract graph")
+    path, history, p = ctx.run.path, ctx.book.history, ctx.book.config.threshold
+    plot_success(history, path / "success.png", p, ctx.book.target)
+
+    def estimates(entry: dict[str, Any]) -> dict[tuple[str, str], float]:
+        return {(str(e[0]), str(e[1])): float(e[2]) for e in entry["edges"]}
+
+    last = estimates(history[-1]) if history else {}
+    title = f"refined abstract graph ({len(chain.steps)} verified steps), edge estimates"
+    draw_graph(chain.current, path / "graph_final.png", title=title, p=last, threshold=p)
     if len(chain.graphs) > 1:
-        draw_graph(chain.graphs[0], run.path / "graph_initial.png", title="coarse abstract graph")
+        first = estimates(history[0]) if history else {}
+        title = "coarse abstract graph, edge estimates"
+        draw_graph(chain.graphs[0], path / "graph_initial.png", title=title, p=first, threshold=p)

@@ -1,29 +1,47 @@
-"""``python -m refine``: run AutoSpec on a scenario or spec file, list scenarios, verify exports.
+"""``python -m refine`` (or ``autospec``): run AutoSpec on a scenario or spec file, list the
+scenarios, verify exports.
 
 python -m refine                       the built-in default scenario, end to end
 python -m refine run reach9 --seed 1   a scenario (or a spec file) with options
+python -m refine run --out DIR --resume
+                                       continue an interrupted run with its own options
 python -m refine scenarios             the scenarios that ship with the toolkit
 python -m refine --verify FILE         exact re-check of a certified export (0/1/2)
+
+Exit codes of ``run``: 0 done, 2 an error (one line on stderr: a bad target or option, a run
+directory that cannot be used), 130 interrupted by Ctrl-C, 143 by SIGTERM (both leave the last
+checkpoint and print the command that resumes it).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
+import shlex
+import signal
 import sys
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
-DEFAULT_SCENARIO = "reach9"
+from refine.config import DEFAULT_SCENARIO
 
 
-def _parser() -> argparse.ArgumentParser:
+def _prog() -> str:
+    name = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else ""
+    return name if name and name not in ("__main__.py", "-c", "-m") else "python -m refine"
+
+
+def _parser(prog: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m refine",
+        prog=prog,
         description="AutoSpec: learn a SpectRL specification, refine its weak edges with "
         "verified refinements, and export the certified result.",
         epilog="With no command, runs the default scenario "
-        f"({DEFAULT_SCENARIO}) end to end with the default budgets.",
+        f"({DEFAULT_SCENARIO}) end to end with the default options. "
+        f"`{prog} run --help` lists the options with their defaults.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
         "--verify",
@@ -38,72 +56,147 @@ def _parser() -> argparse.ArgumentParser:
         help="with --verify: check that the chain starts from this spec file "
         "(default: the spec text recorded in the export)",
     )
-    sub = p.add_subparsers(dest="command")
+    sub = p.add_subparsers(dest="command", metavar="{run,scenarios,verify}")
     run = sub.add_parser(
         "run",
         help="run AutoSpec on a scenario name or a spec file",
-        description="Learn, refine and export a certified specification.",
+        description="Learn, refine and export a certified specification into a run directory. "
+        "Exit 0 done, 2 error, 130 Ctrl-C, 143 SIGTERM (a killed run resumes with --resume).",
     )
     run.add_argument(
         "target",
         nargs="?",
-        default=DEFAULT_SCENARIO,
-        help=f"scenario name (see `scenarios`) or a .toml spec file whose `env` is a "
-        f"registered environment (default {DEFAULT_SCENARIO})",
+        default=None,
+        help=f"scenario name (see `{prog} scenarios`) or a .toml spec file whose `env` is a "
+        f"registered environment (default: {DEFAULT_SCENARIO}; with --resume, the run's own)",
     )
     _run_options(run)
-    sub.add_parser("scenarios", help="list the scenarios that ship with the toolkit")
+    sub.add_parser(
+        "scenarios", help="list the scenarios that ship with the toolkit, with their env ids"
+    )
     ver = sub.add_parser("verify", help="same as --verify FILE")
-    ver.add_argument("file")
-    ver.add_argument("--spec", metavar="SPEC.toml", default=None)
+    ver.add_argument("file", help="a certified export (certified.json)")
+    ver.add_argument(
+        "--spec", metavar="SPEC.toml", default=None, help="check the chain starts from this spec"
+    )
     return p
 
 
 def _run_options(run: argparse.ArgumentParser) -> None:
-    """One option per :class:`~refine.config.RunConfig` field, with its help and default."""
+    """One option per :class:`~refine.config.RunConfig` field, with its help and default. The
+    parsed value is ``None`` unless the option is given, so that --resume knows what the user
+    asked to change."""
     from refine.config import LEARNERS, PPO_CONFIGS, SHAPINGS, RunConfig
 
     choices = {"learner": LEARNERS, "ppo": PPO_CONFIGS, "shaping": SHAPINGS}
+    opts = run.add_argument_group("run options (recorded in run.json; --resume restores them)")
     for f in dataclasses.fields(RunConfig):
         flags = [f"--{f.name.replace('_', '-')}", *(["-p"] if f.name == "threshold" else [])]
         help_ = f.metadata["help"]
         if f.type in ("bool", bool):
-            run.add_argument(*flags, action="store_true", help=help_)
+            opts.add_argument(*flags, action="store_true", default=None, help=help_)
             continue
         kind = {"int": int, "float": float, "str": str}[str(f.type)]
-        run.add_argument(
+        opts.add_argument(
             *flags,
             type=kind,
-            default=f.default,
+            default=None,
             choices=choices.get(f.name),
-            help=f"{help_} (default: %(default)s)",
+            metavar=None if f.name in choices else {int: "N", float: "X", str: "S"}[kind],
+            help=f"{help_} (default: {f.default})",
         )
-    run.add_argument(
-        "--out", type=Path, default=None, help="run directory (default runs/<target>-seed<seed>)"
+    out = run.add_argument_group("run directory and output")
+    out.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="run directory (default: runs/<target>-seed<seed>); refused if it holds a run "
+        "and --resume is not given",
     )
-    run.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
-    run.add_argument("--no-progress", action="store_true", help="no progress bars")
-    run.add_argument("--quiet", action="store_true", help="log to the run directory only")
+    out.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its last checkpoint, with the options it was "
+        "started with (changing any but --max-refinements and --threads is refused)",
+    )
+    out.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bars (default: bars on stderr when it is a terminal)",
+    )
+    out.add_argument(
+        "--quiet", action="store_true", help="nothing on the terminal; the log goes to the run dir"
+    )
 
 
-def _run(args: argparse.Namespace) -> int:
-    from refine.app import run_target
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    raise Terminated()
+
+
+def _run(args: argparse.Namespace, prog: str) -> int:
+    from refine.app import default_out, run_target
     from refine.config import RunConfig
+    from refine.logs import ConsoleHandler, attached
+    from refine.run import read_options
 
-    config = RunConfig(**{f.name: getattr(args, f.name) for f in dataclasses.fields(RunConfig)})
-    run_target(
-        args.target,
-        config,
-        args.out,
-        resume=args.resume,
-        quiet=args.quiet,
-        progress=not args.no_progress,
-    )
+    given = {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(RunConfig)
+        if getattr(args, f.name) is not None
+    }
+    target = args.target
+    out = args.out or default_out(target or DEFAULT_SCENARIO, given.get("seed", 0))
+    # --resume: the run's own options, with what the user gave on top (the app refuses changes)
+    config = read_options(out)[1].replace(**given) if args.resume else RunConfig(**given)
+    bars = not (args.no_progress or args.quiet) and sys.stderr.isatty()
+    console: Any = None if args.quiet else ConsoleHandler(sys.stdout, bars=bars)
+    try:
+        with attached(console) if console is not None else _nothing():
+            run_target(target, config, out, resume=args.resume, progress=bars)
+    except KeyboardInterrupt as exc:
+        return _interrupted(exc, out, prog)
     return 0
 
 
+class _nothing:
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
+def _interrupted(exc: KeyboardInterrupt, out: Path, prog: str) -> int:
+    from refine.run import status
+
+    how, code = ("SIGTERM", 143) if isinstance(exc, Terminated) else ("Ctrl-C", 130)
+    if not (out / "run.json").exists():
+        print(f"interrupted ({how}) before the run directory was made", file=sys.stderr)
+        return code
+    cmd = f"{prog} run --out {shlex.quote(str(out))} --resume"
+    print(
+        f"interrupted ({how}); {out} holds the run ({status(out)}); resume it with: {cmd}",
+        file=sys.stderr,
+    )
+    return code
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
+    prog = _prog()
+    try:
+        return _main(prog, sys.argv[1:] if argv is None else argv)
+    except BrokenPipeError:  # `autospec scenarios | head`: the reader is gone, so is the output
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
+
+
+def _main(prog: str, argv: list[str]) -> int:
+    args = _parser(prog).parse_args(argv)
     if args.verify is not None:
         return _verify(args.verify, args.spec)
     if args.command == "verify":
@@ -111,17 +204,21 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "scenarios":
         return _scenarios()
     if args.command is None:
-        args = _parser().parse_args(["run"])
+        args = _parser(prog).parse_args(["run"])
     from spectrl.errors import AutoSpecError  # here: --verify must run without numpy
 
+    old = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        return _run(args)
+        return _run(args, prog)
     except AutoSpecError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted; resume with --resume --out <run dir>", file=sys.stderr)
-        return 130
+    except OSError as exc:  # the run directory (or a file in it) cannot be made or written
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def _verify(path: str, spec: str | None = None) -> int:
@@ -162,17 +259,20 @@ def _anchor(chain: Any, what: str, spec: str | None) -> tuple[int, str]:
 
 
 def _scenarios() -> int:
-    from envs.scenarios import SCENARIOS, get_scenario
+    """Every scenario with its environment id, the procedure it is built to need and what goes
+    wrong in its coarse spec."""
+    from envs.scenarios import get_scenario, scenario_names, spec_for
 
-    rows: list[tuple[str, Any, Any]] = []
-    for name in SCENARIOS:
-        try:
-            sc = get_scenario(name) if name != "random100" else get_scenario(name, seed=0)
-        except TypeError:
-            continue
-        rows.append((name, sc.refinement or "-", sc.failure_mode or sc.description))
+    rows: list[tuple[str, str, str, str]] = []
+    for name in scenario_names():
+        sc = get_scenario(name, **({"seed": 0} if name == "random100" else {}))
+        why = sc.failure_mode or sc.description
+        rows.append((name, sc.env_id or "-", sc.refinement or "-", why))
+    panda = spec_for("panda_wall")
+    why = panda.description or "a Panda arm task"
+    rows.append(("panda_wall", panda.env or "-", "ReachRefine / PastRefine", why))
     width = max(len(r[0]) for r in rows)
-    for name, ref, why in rows:
-        print(f"{name:{width}s}  {ref}")
-        print(f"{'':{width}s}  failure mode: {why}")
+    for name, env, ref, why in rows:
+        print(f"{name:{width}s}  {env}  (refinement: {ref})")
+        print(f"{'':{width}s}  {why}")
     return 0

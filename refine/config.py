@@ -15,6 +15,11 @@ if TYPE_CHECKING:  # the CLI builds its options from this module: --verify runs 
     from refine.learn import LearnConfig
     from refine.loop import RefineConfig
 
+#: what ``python -m refine`` runs with no command
+DEFAULT_SCENARIO = "reach9"
+#: options a resumed run may change (the numbers of the steps already taken do not depend on
+#: them); every other option is the run's own and a different value is refused
+RESUMABLE = ("max_refinements", "threads")
 LEARNERS = ("dirl", "lsts")
 PPO_CONFIGS = ("fast", "paper")
 SHAPINGS = ("center", "region")

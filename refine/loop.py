@@ -15,6 +15,7 @@ attempt and accepted step (a run directory checkpoints there).
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -30,6 +31,7 @@ from verify.export import CertifiedChain
 from verify.witness import StepReport, verify_step
 
 Log = Callable[[str], None]
+_LOG = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -219,8 +221,9 @@ class RefinementRun:
         initial: LearnResult,
         *,
         hooks: RunHooks | None = None,
-        log: Log = print,
+        log: Log = _LOG.info,
         tried: set[EdgeKey] | None = None,
+        resumed: bool = False,
     ) -> None:
         self.factory = factory
         self.learner = learner
@@ -234,13 +237,16 @@ class RefinementRun:
         self.attempts: list[Attempt] = []
         self.steps: list[AcceptedStep] = []
         self.stop_reason = ""
+        #: the run continues an interrupted one (its first report is a re-evaluation)
+        self.resumed = resumed
 
     @property
     def graph(self) -> AbstractGraph:
         return self.chain.current
 
     def run(self) -> RefinementRun:
-        report(self.log, "initial" if not self.chain.steps else "resumed", self.result)
+        first = "resumed" if self.resumed or self.chain.steps else "initial"
+        report(self.log, first, self.result)
         while True:
             if len(self.chain.steps) >= self.config.max_refinements:
                 self.stop_reason = f"reached --max-refinements = {self.config.max_refinements}"
@@ -391,7 +397,7 @@ def autospec(
     factory: EdgeEnvFactory,
     learner: LearnerLike,
     config: RefineConfig,
-    log: Log = print,
+    log: Log = _LOG.info,
     hooks: RunHooks | None = None,
 ) -> RefinementRun:
     """Learn ``graph`` with ``learner``, then run the verified refinement loop on it."""

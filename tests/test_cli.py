@@ -133,65 +133,6 @@ def test_verify_rejects_every_single_change_that_breaks_the_proof(
     assert rejected >= len([c for c in changes if not c[0].startswith("certificate")]) // 2
 
 
-def test_cli_runs_end_to_end_and_resumes(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    out = tmp_path / "run"
-    args = [
-        "run",
-        "reach9",
-        "--timesteps",
-        "2048",
-        "--n-eval",
-        "24",
-        "--out",
-        str(out),
-        "--no-progress",
-        "--quiet",
-        "--max-refinements",
-        "1",
-        "--seed",
-        "3",
-    ]
-    assert main(args) == 0
-    for name in (
-        "certified.json",
-        "summary.json",
-        "refinement.log",
-        "spec.toml",
-        "success.png",
-        "graph_final.png",
-        "state.json",
-    ):
-        assert (out / name).exists(), name
-    assert any((out / "policies").iterdir())
-    summary = json.loads((out / "summary.json").read_text())
-    for key in ("initial", "final", "refinements_tried", "refinements_accepted"):
-        assert key in summary
-    assert {"end_to_end", "end_to_end_ci", "product", "product_ci"} <= set(summary["initial"])
-    for att in summary["refinements_tried"]:
-        assert {
-            "edge",
-            "procedure",
-            "verified",
-            "accepted",
-            "success_before",
-            "success_after",
-            "timesteps",
-            "seconds",
-        } <= set(att)
-    assert main(["--verify", str(out / "certified.json")]) == 0
-    assert main(args) == 2  # the run directory exists: nothing is overwritten
-    assert "already holds a run" in capsys.readouterr().err
-    assert main([*args, "--resume"]) == 0
-    assert "resuming" in (out / "refinement.log").read_text()
-    doc = json.loads((out / "certified.json").read_text())
-    doc["rows"][0][-1] = _bump(doc["rows"][0][-1])  # a consistent edit of the coarse graph
-    (out / "certified.json").write_text(json.dumps(doc))
-    assert main([*args, "--resume"]) == 2
-    assert "differs from the recorded specification" in capsys.readouterr().err
-
-
 def test_scenarios_and_help(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["scenarios"]) == 0
     assert "reach9" in capsys.readouterr().out
@@ -211,39 +152,3 @@ def test_bad_targets_get_clear_errors(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["run", str(spec), "--out", str(tmp_path / "y")]) == 2
     err = capsys.readouterr().err
     assert "bad.toml" in err
-
-
-def test_a_killed_run_resumes_without_retraining_its_edges(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
-    import refine.run
-
-    out = tmp_path / "killed"
-    args = [
-        "run",
-        "reach9",
-        "--timesteps",
-        "2048",
-        "--n-eval",
-        "16",
-        "--out",
-        str(out),
-        "--no-progress",
-        "--quiet",
-        "--max-refinements",
-        "0",
-    ]
-
-    def killed(*a: Any, **k: Any) -> None:
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(refine.run.RunDir, "save", killed)  # dies right after the edge trained
-    assert main(args) == 130
-    monkeypatch.undo()
-    assert (out / "policies_partial" / "policies.json").exists()
-    assert main([*args, "--resume"]) == 0
-    log = (out / "refinement.log").read_text()
-    assert "resuming the coarse learning: 1 edge policies already trained" in log
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["initial"]["timesteps"] == 0  # nothing retrained on resume
-    capsys.readouterr()

@@ -134,8 +134,23 @@ class StopWhenNeverReached(TrainCallback):
         return not (self.trainer.timesteps >= self.give_up and self.trainer.never_reached())
 
 
+def most_timesteps(config: LearnConfig, learner: str = "dirl") -> int:
+    """The most timesteps one edge is trained for, ``edge_timesteps`` as it is really spent.
+    SB3 trains in whole rollouts of ``num_envs * n_steps`` steps; DiRL's trainer asks for
+    ``min(eval_every, what is left)`` per chunk and LSTS for ``eval_every``, and both stop at
+    the first check at or past the budget (so 8000 becomes 8192 with the fast PPO)."""
+    ppo = config.ppo_config
+    update = ppo.num_envs * ppo.n_steps
+    done = 0
+    while done < config.edge_timesteps:
+        left = config.edge_timesteps - done
+        ask = config.eval_every if learner == "lsts" else min(config.eval_every, max(left, 1))
+        done += -(-ask // update) * update
+    return done
+
+
 class StopAtBudget(TrainCallback):
-    """Stop once the edge has had ``timesteps``."""
+    """Stop once the edge has had ``timesteps`` (really :func:`most_timesteps`)."""
 
     def __init__(self, timesteps: int) -> None:
         self.timesteps = timesteps
@@ -167,19 +182,24 @@ class KeepBest(_Best):
 
 
 class TensorBoardChecks(TrainCallback):
-    """Each check's estimate as ``check`` in the edge's own TensorBoard writer, over the edge's
-    timesteps."""
+    """Each check's estimate as ``edge/check`` in the edge's own TensorBoard sub-run (the one
+    SB3's logger writes ``train/*`` and ``time/*`` to), over the edge's timesteps."""
 
     def __init__(self, writer: Any) -> None:
         self.writer = writer
 
     def on_check(self, check: Check) -> bool:
-        self.writer.add_scalar("check", check.p_hat, check.timesteps)
+        # SB3 dumps at the start of an update, so the last update's train/* would wait for the
+        # next chunk (forever, after the last one): write them now
+        self.trainer.policy.model.logger.dump(check.timesteps)
+        self.writer.add_scalar("edge/check", check.p_hat, check.timesteps)
+        self.writer.add_scalar("edge/train_hits", check.train_hits, check.timesteps)
         return True
 
 
 class Progress(TrainCallback):
-    """Advance a tqdm bar by the timesteps of every chunk."""
+    """A tqdm bar of one edge's training: timesteps out of the most it can get, with the rate,
+    the time left and the last check's estimate."""
 
     def __init__(self, bar: Any) -> None:
         self.bar = bar
@@ -191,8 +211,7 @@ class Progress(TrainCallback):
     def on_check(self, check: Check) -> bool:
         self.bar.update(check.timesteps - self.seen)
         self.seen = check.timesteps
-        a, b = self.trainer.job.edge
-        self.bar.set_postfix_str(f"{a}->{b} check {check.p_hat:.2f}")
+        self.bar.set_postfix_str(f"check {check.p_hat:.2f}", refresh=False)
         return True
 
 

@@ -2,8 +2,8 @@
 
 On disk a policy set is a directory with ``policies.json`` (format ``autospec.policies``: per edge
 the model file, the PPO configuration, the observed target point, the edge horizon, the task's
-reward parameters, the training timesteps and seed) and one SB3 ``.zip`` per edge. Every file is
-written atomically.
+reward parameters, the training timesteps and seed) and one SB3 ``.zip`` per edge, named after
+the edge. Every file is written atomically.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,19 +77,39 @@ class EdgePolicy:
         self.__dict__.update(state)
 
 
+def edge_tag(edge: EdgeKey) -> str:
+    """A file-system safe name of an edge (policy files, TensorBoard sub-runs)."""
+    name = f"{edge[0]}-to-{edge[1]}"
+    return "".join(c if c.isalnum() or c in "-_~." else "_" for c in name)
+
+
+def policy_file(edge: EdgeKey) -> str:
+    """The file name of ``edge``'s model: its name, and a checksum of the exact vertex names
+    (two edges whose names differ only in characters a file name cannot hold differ here)."""
+    crc = zlib.crc32(json.dumps(list(edge)).encode())
+    return f"{edge_tag(edge)}.{crc:08x}.zip"
+
+
 def save_policies(
-    directory: str | os.PathLike[str], policies: Mapping[EdgeKey, EdgePolicy]
+    directory: str | os.PathLike[str],
+    policies: Mapping[EdgeKey, EdgePolicy],
+    link: Mapping[EdgeKey, Path] | None = None,
 ) -> Path:
-    """Write ``policies`` into ``directory`` (created if needed); returns the index file."""
+    """Write ``policies`` into ``directory`` (created if needed); returns the index file. Each
+    model's file is named after its edge (:func:`policy_file`), so an index can never point at
+    another edge's model. ``link``: files already holding some of these models (a previous
+    checkpoint's), hard-linked instead of written again."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     entries = []
-    for i, (edge, pol) in enumerate(sorted(policies.items())):
-        fname = f"edge_{i:03d}.zip"
-        buf = io.BytesIO()
-        pol.model.save(buf)
-        with atomic_path(d / fname) as tmp:
-            tmp.write_bytes(buf.getvalue())
+    for edge, pol in sorted(policies.items()):
+        fname = policy_file(edge)
+        old = (link or {}).get(edge)
+        if old is None or not _link(old, d / fname):
+            buf = io.BytesIO()
+            pol.model.save(buf)
+            with atomic_path(d / fname) as tmp:
+                tmp.write_bytes(buf.getvalue())
         entries.append({"file": fname, **pol.meta(), "edge": list(edge)})
     index = d / "policies.json"
     atomic_write_text(
@@ -96,6 +117,16 @@ def save_policies(
         json.dumps({"format": FORMAT, "version": VERSION, "policies": entries}, indent=1) + "\n",
     )
     return index
+
+
+def _link(src: Path, dst: Path) -> bool:
+    try:
+        if dst.exists():
+            dst.unlink()
+        os.link(src, dst)
+        return True
+    except OSError:  # no hard links here (another file system): write the file instead
+        return False
 
 
 def load_policies(directory: str | os.PathLike[str]) -> dict[EdgeKey, EdgePolicy]:
@@ -111,6 +142,8 @@ def load_policies(directory: str | os.PathLike[str]) -> dict[EdgeKey, EdgePolicy
     for k, e in enumerate(doc.get("policies", [])):
         try:
             edge = (str(e["edge"][0]), str(e["edge"][1]))
+            if e["file"] != policy_file(edge):
+                raise ValueError(f"its file {e['file']!r} is not {edge}'s ({policy_file(edge)!r})")
             config = PPOConfig.from_json(e["config"])
             set_threads(config.torch_threads)
             model = PPO.load(d / str(e["file"]), device="cpu")

@@ -9,6 +9,7 @@ end-to-end success of the path policy. DiRL and LSTS differ only in which edge t
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from typing import Any
@@ -22,12 +23,13 @@ from refine.learn.callbacks import (
     Progress,
     TensorBoardChecks,
     TrainCallback,
+    most_timesteps,
     stopping_rules,
 )
 from refine.learn.config import LearnConfig
 from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
 from refine.learn.path import PathRollouts, path_edges, run_path
-from refine.learn.policy import EdgePolicy
+from refine.learn.policy import EdgePolicy, edge_tag
 from refine.learn.ppo import set_threads
 from refine.learn.result import LearnResult, best_path, edge_seed
 from refine.learn.rollouts import EdgeRollouts
@@ -36,11 +38,7 @@ from refine.learn.trainer import EdgeTrainer, TrainedEdge, finish
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey
 
-
-def edge_tag(edge: EdgeKey) -> str:
-    """A file-system safe name of an edge (TensorBoard sub-runs)."""
-    name = f"{edge[0]}-to-{edge[1]}"
-    return "".join(c if c.isalnum() or c in "-_~." else "_" for c in name)
+LOG = logging.getLogger(__name__)
 
 
 class Session:
@@ -81,10 +79,9 @@ class Session:
         self.eval_steps = 0
         self.global_steps = 0
         self._writers: dict[str, Any] = {}
+        self._sb3_loggers: list[Any] = []
         self._loggers: dict[EdgeKey, CallbackList] = {}
-        from tqdm import tqdm
-
-        self.bar = tqdm(desc=learner, unit="step", disable=not config.progress, leave=False)
+        self._bars: dict[EdgeKey, Any] = {}
 
     # ------------------------------------------------------------------ starts
     def set_starts(
@@ -170,11 +167,12 @@ class Session:
     def _logger(self, edge: EdgeKey) -> CallbackList:
         """Progress and TensorBoard callbacks of ``edge``, bound to its trainer."""
         if edge not in self._loggers:
-            cbs: list[TrainCallback] = [Progress(self.bar)]
+            tr = self.trainer(edge)
+            cbs: list[TrainCallback] = [Progress(self._bar(edge))]
             if self._tb:
-                cbs.append(TensorBoardChecks(self.writer(edge_tag(edge))))
+                cbs.append(TensorBoardChecks(self._edge_writer(edge, tr)))
             log = CallbackList(cbs)
-            log.init_callback(self.trainer(edge))
+            log.init_callback(tr)
             log.on_training_start()
             self._loggers[edge] = log
         return self._loggers[edge]
@@ -230,8 +228,26 @@ class Session:
         self.timesteps[edge] = done.timesteps
         self.seconds[edge] = done.seconds
         self.eval_steps += done.eval_steps
-        if self._tb:
-            self.writer(edge_tag(edge)).add_scalar("success", done.rollouts.p_hat, done.timesteps)
+        ro = done.rollouts
+        lo, hi = ro.ci95()
+        if edge in self.reused:
+            how = "reused, re-evaluated"
+        else:
+            how = f"trained {done.timesteps} timesteps in {done.seconds:.1f} s"
+            w = self._writers.get(edge_tag(edge))
+            if w is not None:
+                w.add_scalar("edge/success", ro.p_hat, done.timesteps)
+        LOG.debug(
+            "  edge %s -> %s: %s; estimate %.3f [%.3f, %.3f] from %d runs",
+            *edge,
+            how,
+            ro.p_hat,
+            lo,
+            hi,
+            ro.n,
+        )
+        if edge in self._bars:
+            self._bars.pop(edge).close()
         self.history.append(
             {"edge": list(edge), "p_hat": done.rollouts.p_hat, "timesteps": self.global_steps}
         )
@@ -246,6 +262,35 @@ class Session:
     @property
     def _tb(self) -> bool:
         return self.config.log_dir is not None
+
+    def _bar(self, edge: EdgeKey) -> Any:
+        """The progress bar of one edge: timesteps out of the most it can get, with ETA."""
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=most_timesteps(self.config, self.learner),
+            desc=f"{edge[0]}->{edge[1]}",
+            unit="step",
+            unit_scale=True,
+            leave=False,
+            dynamic_ncols=True,
+            disable=not self.config.progress,
+        )
+        self._bars[edge] = bar
+        return bar
+
+    def _edge_writer(self, edge: EdgeKey, trainer: EdgeTrainer) -> Any:
+        """The edge's TensorBoard sub-run: SB3's own logger writes its ``train/*``, ``time/*``
+        (and ``rollout/*``) metrics there, and the edge's checks and estimate go to the same
+        writer."""
+        from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat
+
+        fmt = TensorBoardOutputFormat(f"{self.config.log_dir}/{edge_tag(edge)}")
+        logger = Logger(folder=None, output_formats=[fmt])
+        trainer.policy.model.set_logger(logger)
+        self._sb3_loggers.append(logger)
+        self._writers[edge_tag(edge)] = fmt.writer
+        return fmt.writer
 
     def writer(self, name: str) -> Any:
         """The TensorBoard writer of sub-run ``name`` under ``log_dir``."""
@@ -291,8 +336,12 @@ class Session:
             w.add_scalar("product/success", prod, self.global_steps)
         for w in self._writers.values():
             w.flush()
+        for logger in self._sb3_loggers:
+            logger.close()
+        for w in self._writers.values():
             w.close()
-        self.bar.close()
+        for bar in self._bars.values():
+            bar.close()
         return LearnResult(
             self.learner,
             self.graph,
