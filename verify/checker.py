@@ -355,15 +355,33 @@ def verify_file(path: str) -> tuple[int, str, Chain | None]:
     return 0, f"certified ({n} obligations, {len(chain.steps)} refinement steps)", chain
 
 
+HELP = """Checks a certified refinement chain exactly, with the standard library only.
+
+Checked: the whole file against the format (version 2) and its caps; for every step, the
+obligations re-derived here from the two graphs and the witness (vertex and macro-edge subset
+obligations, source to source, finals to finals, acyclicity), each with its certificate checked
+in exact rational arithmetic. NOT checked: that the first graph is the compiled specification
+(that needs the spec compiler: `python -m refine --verify FILE` checks it, from meta.spec_toml or
+--spec). One line is printed; exit 0 certified, 1 refuted, 2 unreadable."""
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    if len(args) != 1:
-        print("usage: python -m verify.checker FILE", file=sys.stderr)
-        return 2
-    code, what, chain = verify_file(args[0])
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m verify.checker",
+        description=HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("file", metavar="FILE", help="a certified export (certified.json)")
+    try:
+        args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    except SystemExit as exc:  # --help: 0; a usage error: 2, as for an unreadable file
+        return int(exc.code or 0)
+    code, what, chain = verify_file(args.file)
     if chain is not None:
         what = f"chain {what}; {NO_SPEC if chain.spec is None else NOT_COMPILED}"
-    print(f"{args[0]}: {what}", file=sys.stderr if code == 2 else sys.stdout)
+    print(f"{args.file}: {what}", file=sys.stderr if code == 2 else sys.stdout)
     return code
 
 
