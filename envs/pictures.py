@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt
 from matplotlib.patches import Rectangle
 
 from envs.scenarios import get_scenario, scenario_names, spec_for
-from spectrl.draw import draw_graph
+from spectrl.draw import DPI, FONT, draw_graph, is_avoid, region_colour
 from spectrl.formula import format_formula
 from spectrl.specfile import Spec
 
@@ -68,25 +68,22 @@ def _graph(spec: Spec, label: str, outdir: Path, key: str | None) -> Path:
 
 def panda_picture(spec: Spec, path: Path) -> Path:
     """Side view (y horizontal, z up) of the Panda spec's boxes."""
-    colours = {
-        "START": "tab:green",
-        "RED": "tab:red",
-        "GREEN": "tab:olive",
-        "WALL": "0.3",
-        "WORKSPACE": "none",
-    }
+    # RED and GREEN keep the colours they are named after; the rest as in every picture
+    colours = {"RED": "tab:red", "GREEN": "tab:olive", "WORKSPACE": "none"}
     fig, ax = plt.subplots(figsize=(6, 5), dpi=110)
     try:
         for rname, reg in spec.regions.items():
             lo, hi = (tuple(float(v) for v in x) for x in reg.bounding_box())
-            colour = colours.get(rname, "tab:blue")
+            colour = colours.get(rname) or region_colour(rname)
+            avoid = is_avoid(rname)
             ax.add_patch(
                 Rectangle(
                     (lo[1], lo[2]),
                     hi[1] - lo[1],
                     hi[2] - lo[2],
-                    facecolor=colour,
-                    alpha=0.35 if colour != "none" else 1,
+                    facecolor="none" if avoid else colour,
+                    hatch="////" if avoid else None,
+                    alpha=0.35 if colour != "none" and not avoid else 1,
                     edgecolor="black" if rname == "WORKSPACE" else colour,
                     linewidth=1.2,
                     zorder=3 if rname == "RED" else 2,
@@ -99,7 +96,7 @@ def panda_picture(spec: Spec, path: Path) -> Path:
                     rname,
                     ha="center",
                     va="bottom",
-                    fontsize=9,
+                    fontsize=FONT,
                     weight="bold",
                     zorder=5,
                 )
@@ -112,7 +109,7 @@ def panda_picture(spec: Spec, path: Path) -> Path:
         ax.set_title(_title(PANDA, spec.env, format_formula(spec.formula)), fontsize=10)
         fig.tight_layout()
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(str(path), format="png")
+        fig.savefig(str(path), format="png", dpi=DPI)
     finally:
         plt.close(fig)
     return path

@@ -117,6 +117,9 @@ def plot_refinement(
             background(ax)
             handles["wall"] = Patch(fc=WALL_COLOUR, label="wall")
         _regions(ax, g, lo, hi, cmap, hl, handles)
+        for v in hl & set(before.vertices):  # where the refined regions were
+            fill_region(ax, before.vertices[v], cmap[v], lo, hi, alpha=0, lw=1.0, linestyle="--")
+            handles["was"] = Line2D([], [], color="0.3", ls="--", label="the region before")
         _unsafe(ax, g, lo, hi, handles, edge if label == "before" else None, before)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])

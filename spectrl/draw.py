@@ -257,6 +257,7 @@ def fill_region(
     lw: float = 1.2,
     hatch: str | None = None,
     zorder: float = 3,
+    linestyle: str = "-",
 ) -> np.ndarray | None:
     """Fill every piece of a 2-D region clipped to ``[lo, hi]`` (hatched, for regions to avoid);
     returns the centre of its largest piece (where a label goes), ``None`` if nothing shows."""
@@ -265,7 +266,9 @@ def fill_region(
         poly = polygon(piece, lo, hi)
         if poly is None:
             continue
-        if hatch is None:
+        if alpha <= 0:
+            pass
+        elif hatch is None:
             ax.fill(poly[:, 0], poly[:, 1], color=colour, alpha=alpha, lw=0, zorder=zorder)
         else:
             ax.fill(
@@ -279,7 +282,8 @@ def fill_region(
                 zorder=zorder,
             )
         if lw > 0:
-            ax.plot(*np.vstack([poly, poly[:1]]).T, color=colour, lw=lw, zorder=zorder + 0.5)
+            ring = np.vstack([poly, poly[:1]]).T
+            ax.plot(*ring, color=colour, lw=lw, ls=linestyle, zorder=zorder + 0.5)
         area = ConvexHull(poly).volume
         if best is None or area > best[0]:
             best = (area, poly.mean(axis=0))

@@ -1,5 +1,5 @@
 """Pictures of rooms layouts (matplotlib, Agg backend): walls, doors, labelled regions,
-trajectories."""
+trajectories, in the style of :mod:`spectrl.draw` (the run pictures use the same)."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from matplotlib.patches import FancyArrow, Rectangle
 from numpy.typing import NDArray
 
 from envs.rooms.layout import RoomsLayout
+from spectrl.draw import DPI, FONT, WALL_COLOUR, colours, is_avoid
 
 BoxLike = tuple[Sequence[float], Sequence[float]]
 RegionMap = Mapping[str, Sequence[BoxLike]]
@@ -34,17 +35,6 @@ _PALETTE = [
 ]
 
 
-def _region_color(name: str, index: int) -> str:
-    low = name.lower()
-    if low.startswith(("start", "init")):
-        return "tab:green"
-    if low.startswith("goal"):
-        return "tab:red"
-    if low.startswith(("avoid", "unsafe", "danger", "wall", "center_")):
-        return "black"
-    return _PALETTE[(index + 2) % len(_PALETTE)]
-
-
 def draw_layout(
     layout: RoomsLayout,
     ax: Any,
@@ -54,7 +44,11 @@ def draw_layout(
     targets: Sequence[Sequence[float]] = (),
     label_rooms: bool = False,
 ) -> None:
-    """Draw a layout into a matplotlib axis."""
+    """Draw a layout into a matplotlib axis (its limits: the layout's extent)."""
+    (x0, y0), (x1, y1) = layout.extent
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
     _draw_rooms(layout, ax, label_rooms)
     _draw_doors(layout, ax)
     _draw_regions(ax, regions or {})
@@ -67,7 +61,7 @@ def _draw_rooms(layout: RoomsLayout, ax: Any, label_rooms: bool) -> None:
     (x0, y0), (x1, y1) = layout.extent
     ax.add_patch(
         Rectangle(
-            (x0, y0), x1 - x0, y1 - y0, facecolor="0.35", edgecolor="black", linewidth=1.5, zorder=0
+            (x0, y0), x1 - x0, y1 - y0, facecolor=WALL_COLOUR, edgecolor="black", lw=1.5, zorder=0
         )
     )
     for room in layout.rooms:
@@ -115,16 +109,19 @@ def _draw_doors(layout: RoomsLayout, ax: Any) -> None:
 
 
 def _draw_regions(ax: Any, regions: RegionMap) -> None:
-    for idx, (name, boxes) in enumerate(regions.items()):
-        color = _region_color(name, idx)
+    """Region boxes in the shared style: regions to avoid hatched black, the others filled."""
+    cmap = colours(regions)
+    for name, boxes in regions.items():
+        color, avoid = cmap[name], is_avoid(name)
         for k, (lo, hi) in enumerate(boxes):
             ax.add_patch(
                 Rectangle(
                     (lo[0], lo[1]),
                     hi[0] - lo[0],
                     hi[1] - lo[1],
-                    facecolor=color,
-                    alpha=0.25,
+                    facecolor="none" if avoid else color,
+                    alpha=0.6 if avoid else 0.25,
+                    hatch="////" if avoid else None,
                     edgecolor=color,
                     linewidth=1.2,
                     zorder=4,
@@ -137,10 +134,11 @@ def _draw_regions(ax: Any, regions: RegionMap) -> None:
                     name,
                     ha="left",
                     va="top",
-                    fontsize=7,
+                    fontsize=FONT - 2,
                     color=color,
                     weight="bold",
                     zorder=6,
+                    bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.6},
                 )
 
 
@@ -179,11 +177,14 @@ def render_layout(
         targets=targets,
         label_rooms=label_rooms,
     )
-    ax.set_title(title if title is not None else layout.name)
+    ax.set_title(title if title is not None else layout.name, fontsize=FONT + 1)
+    ax.set_xlabel("x", fontsize=FONT)
+    ax.set_ylabel("y", fontsize=FONT)
+    ax.tick_params(labelsize=FONT - 1)
     fig.tight_layout()
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(str(path), format="png")
+        fig.savefig(str(path), format="png", dpi=max(dpi, DPI))
     return fig
 
 
