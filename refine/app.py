@@ -21,7 +21,7 @@ from typing import Any
 
 from envs.edge import EdgeEnvFactory
 from refine.book import RunBook
-from refine.config import DEFAULT_SCENARIO, RESUMABLE, RunConfig
+from refine.config import DEFAULT_SCENARIO, RESUMABLE, RunConfig, default_out
 from refine.learn import EdgePolicy, LearnConfig, LearnResult, get_learner
 from refine.learn.policy import edge_tag
 from refine.logs import run_log
@@ -71,13 +71,6 @@ def resolve(target: str, seed: int = 0) -> Target:
     # runs out of the source start in the spec's initial region, whatever the env's default
     initial = spec.regions[spec.initial] if spec.initial else None
     return Target(name, spec, spec.compile(), edge_env_factory(env, initial=initial, **extra))
-
-
-def default_out(target: str, seed: int) -> Path:
-    """``runs/<name>-seed<seed>``, with the name :func:`resolve` gives the target."""
-    path = Path(target)
-    name = path.stem if target.endswith(".toml") or path.exists() else target.replace("/", "_")
-    return Path("runs") / f"{name}-seed{seed}"
 
 
 class LabelledLearner:

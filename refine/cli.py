@@ -21,6 +21,7 @@ import os
 import shlex
 import signal
 import sys
+import threading
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -138,10 +139,7 @@ def _on_sigterm(signum: int, frame: FrameType | None) -> None:
 
 
 def _run(args: argparse.Namespace, prog: str) -> int:
-    from refine.app import default_out, run_target
-    from refine.config import RunConfig
-    from refine.logs import ConsoleHandler, attached
-    from refine.run import read_options
+    from refine.config import RunConfig, default_out
 
     given = {
         f.name: getattr(args, f.name)
@@ -150,11 +148,15 @@ def _run(args: argparse.Namespace, prog: str) -> int:
     }
     target = args.target
     out = args.out or default_out(target or DEFAULT_SCENARIO, given.get("seed", 0))
-    # --resume: the run's own options, with what the user gave on top (the app refuses changes)
-    config = read_options(out)[1].replace(**given) if args.resume else RunConfig(**given)
-    bars = not (args.no_progress or args.quiet) and sys.stderr.isatty()
-    console: Any = None if args.quiet else ConsoleHandler(sys.stdout, bars=bars)
-    try:
+    try:  # from here on, an interruption names the run directory and how to resume it
+        from refine.app import run_target
+        from refine.logs import ConsoleHandler, attached
+        from refine.run import read_options
+
+        # --resume: the run's options, with what the user gave on top (the app refuses changes)
+        config = read_options(out)[1].replace(**given) if args.resume else RunConfig(**given)
+        bars = not (args.no_progress or args.quiet) and sys.stderr.isatty()
+        console: Any = None if args.quiet else ConsoleHandler(sys.stdout, bars=bars)
         with attached(console) if console is not None else _nothing():
             run_target(target, config, out, resume=args.resume, progress=bars)
     except KeyboardInterrupt as exc:
@@ -173,6 +175,9 @@ class _nothing:
 def _interrupted(exc: KeyboardInterrupt, out: Path, prog: str) -> int:
     from refine.run import status
 
+    if threading.current_thread() is threading.main_thread():  # a second signal must not
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # cut the message short
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     how, code = ("SIGTERM", 143) if isinstance(exc, Terminated) else ("Ctrl-C", 130)
     if not (out / "run.json").exists():
         print(f"interrupted ({how}) before the run directory was made", file=sys.stderr)
@@ -207,7 +212,10 @@ def _main(prog: str, argv: list[str]) -> int:
         args = _parser(prog).parse_args(["run"])
     from spectrl.errors import AutoSpecError  # here: --verify must run without numpy
 
-    old = signal.signal(signal.SIGTERM, _on_sigterm)
+    main_thread = threading.current_thread() is threading.main_thread()  # signals need it
+    old_int, old = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    if main_thread:
+        signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return _run(args, prog)
     except AutoSpecError as exc:
@@ -218,7 +226,9 @@ def _main(prog: str, argv: list[str]) -> int:
         print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     finally:
-        signal.signal(signal.SIGTERM, old)
+        if main_thread:
+            signal.signal(signal.SIGTERM, old)
+            signal.signal(signal.SIGINT, old_int)
 
 
 def _verify(path: str, spec: str | None = None) -> int:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the CLI builds its options from this module: --verify runs without numpy
@@ -21,6 +22,16 @@ DEFAULT_SCENARIO = "reach9"
 #: them); every other option is the run's own and a different value is refused
 RESUMABLE = ("max_refinements", "threads")
 LEARNERS = ("dirl", "lsts")
+
+
+def default_out(target: str, seed: int) -> Path:
+    """``runs/<name>-seed<seed>``: a spec file's stem, or the scenario name or env id (with
+    ``/`` replaced), as :func:`refine.app.resolve` names the target."""
+    path = Path(target)
+    name = path.stem if target.endswith(".toml") or path.exists() else target.replace("/", "_")
+    return Path("runs") / f"{name}-seed{seed}"
+
+
 PPO_CONFIGS = ("fast", "paper")
 SHAPINGS = ("center", "region")
 

@@ -84,7 +84,9 @@ class RunDir:
     @classmethod
     def create(cls, path: str | Path, target: str, config: RunConfig, spec_toml: str) -> RunDir:
         run = cls(Path(path))
-        if run.path.exists() and (not run.path.is_dir() or any(run.path.iterdir())):
+        if run.path.exists() and not run.path.is_dir():
+            raise RunDirError(f"{run.path} is a file, not a run directory; choose another --out")
+        if run.path.exists() and any(run.path.iterdir()):
             raise RunDirError(
                 f"{run.path} already holds a run; pass --resume to continue it or choose "
                 "another --out directory (nothing is overwritten)"

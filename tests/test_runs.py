@@ -191,7 +191,9 @@ def test_ctrl_c_after_the_coarse_edge_then_resume_retrains_nothing_done(
     args = [*ARGS, "--out", str(out), "--quiet", "--no-progress"]
     assert main(args) == 130
     monkeypatch.undo()
-    err = capsys.readouterr().err
+    said = capsys.readouterr()
+    assert said.out == ""  # --quiet
+    err = said.err
     assert "interrupted (Ctrl-C)" in err and "the coarse learning, part way" in err
     assert f"run --out {out} --resume" in err
     assert main([*args, "--resume"]) == 0
