@@ -296,7 +296,10 @@ def plot_success(
         ax.fill_between(x, ci[:, 0], ci[:, 1], alpha=0.15, color=colour)
     if threshold is not None:
         ax.axhline(threshold, ls="--", color=FINAL_COLOUR, lw=1, label=f"threshold p = {threshold}")
-    ticks = [h["label"].replace("step ", "").replace(": ", "\n") for h in history]
+    ticks = [
+        h["label"].replace("step ", "").replace(": ", "\n") if k else f"0\n{h['label']}"
+        for k, h in enumerate(history)
+    ]
     ax.set_xticks(x, ticks, fontsize=FONT - 1)
     ax.set_ylim(-0.02, 1.05)
     ax.set_xlabel("accepted refinement step (0: the coarse specification)", fontsize=FONT)
