@@ -187,20 +187,35 @@ def run_target(
     changed: dict[str, tuple[Any, Any]] = {}
     if resume:
         target, config, path, changed = _resumed(target, config, out)
-        run = RunDir.open(path)
         tgt = resolve(target, config.seed)
-        if (run.path / "spec.toml").read_text(encoding="utf-8") != tgt.spec.to_toml():
+        run = RunDir.open(path)
+    else:
+        target, config = target or DEFAULT_SCENARIO, config or RunConfig()
+        tgt = resolve(target, config.seed)
+        path = Path(out) if out is not None else default_out(target, config.seed)
+        run = RunDir.create(path, target, config, tgt.spec.to_toml())
+    try:
+        if resume and (run.path / "spec.toml").read_text(encoding="utf-8") != tgt.spec.to_toml():
             raise RunDirError(
                 f"{target} is no longer the specification {run.path / 'spec.toml'} holds (the "
                 "spec or its scenario changed since the run started); it cannot be resumed"
             )
         if changed:
             run.write_options(target, config)
-    else:
-        target, config = target or DEFAULT_SCENARIO, config or RunConfig()
-        tgt = resolve(target, config.seed)
-        path = Path(out) if out is not None else default_out(target, config.seed)
-        run = RunDir.create(path, target, config, tgt.spec.to_toml())
+        return _run_in(run, target, config, tgt, changed, resume, progress)
+    finally:
+        run.unlock()
+
+
+def _run_in(
+    run: RunDir,
+    target: str,
+    config: RunConfig,
+    tgt: Target,
+    changed: dict[str, tuple[Any, Any]],
+    resume: bool,
+    progress: bool,
+) -> RefinementRun:
     learn = config.learn_config(progress=progress)
     tb = run.path / "tensorboard"
     ctx = _Run(

@@ -30,7 +30,7 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from refine.config import RunConfig
 from refine.learn import EdgePolicy, LearnError, load_policies, save_policies
@@ -78,6 +78,7 @@ class RunDir:
         self.path = path
         #: the policies of the committed checkpoint and their files (linked, not rewritten)
         self._files: dict[EdgeKey, tuple[EdgePolicy, Path]] = {}
+        self._lock: IO[bytes] | None = None
         self.t0 = time.perf_counter()
 
     # ------------------------------------------------------------------ opening
@@ -92,6 +93,7 @@ class RunDir:
                 "another --out directory (nothing is overwritten)"
             )
         run.path.mkdir(parents=True, exist_ok=True)
+        run.lock()
         atomic_write_text(run.path / "spec.toml", spec_toml)
         run.write_options(target, config)
         return run
@@ -101,8 +103,29 @@ class RunDir:
         """An existing run, for --resume; what a kill left behind is cleaned."""
         run = cls(Path(path))
         read_options(run.path)  # refuses a missing directory or one that holds no run
+        run.lock()
         run.clean()
         return run
+
+    def lock(self) -> None:
+        """Hold the run for this process (``.lock``, released by :meth:`unlock` or at exit): a
+        second process on the same run directory is refused instead of mixing checkpoints."""
+        import fcntl
+
+        f = open(self.path / ".lock", "a+b")  # noqa: SIM115 (held until unlock)
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.close()
+            raise RunDirError(
+                f"{self.path} is in use by another process (wait for it to end, or stop it)"
+            ) from None
+        self._lock = f
+
+    def unlock(self) -> None:
+        f, self._lock = self._lock, None
+        if f is not None:
+            f.close()
 
     def write_options(self, target: str, config: RunConfig) -> None:
         doc = {

@@ -18,7 +18,7 @@ from verify import checker
 
 ROOT = Path(__file__).resolve().parents[1]
 CORPUS = ROOT / "tests" / "corpus"
-EXAMPLE = ROOT / "examples" / "reach9" / "certified.json"
+EXAMPLE = ROOT / "tests" / "corpus" / "reach9_export.json"  # a reach9 run with 3 steps
 EXPECTED = json.loads((CORPUS / "expected.json").read_text(encoding="utf-8"))
 TOOLS: dict[str, Callable[[str], int]] = {
     "checker": lambda path: checker.main([path]),
@@ -90,9 +90,9 @@ sys.meta_path.insert(0, _Blocked())
 @pytest.mark.parametrize(
     ("args", "code", "needle"),
     [
-        (["-m", "verify.checker", "examples/reach9/certified.json"], 0, "chain certified (14"),
+        (["-m", "verify.checker", "tests/corpus/reach9_export.json"], 0, "chain certified (14"),
         (
-            ["-m", "refine", "--verify", "examples/reach9/certified.json"],
+            ["-m", "refine", "--verify", "tests/corpus/reach9_export.json"],
             0,
             "spec anchor NOT checked (compiling the specification needs numpy",
         ),

@@ -311,6 +311,7 @@ def test_a_kill_inside_a_commit_leaves_the_old_or_the_new_checkpoint(
         except KeyboardInterrupt:
             done = False
         monkeypatch.setattr(os, "replace", real)
+        run.unlock()  # the process is gone
         ckpt = RunDir.open(out).checkpoint()
         assert ckpt is not None and ckpt.state["k"] in (1, 2)
         assert json.loads((out / "summary.json").read_text())["k"] == ckpt.state["k"]
@@ -321,6 +322,10 @@ def test_a_kill_inside_a_commit_leaves_the_old_or_the_new_checkpoint(
             break
     else:
         raise AssertionError("the commit never completed")
+    with pytest.raises(RunDirError, match="in use by another process"):
+        held = RunDir.open(out)
+        RunDir.open(out)
+    held.unlock()
     with pytest.raises(RunDirError, match="manifest"):
         (out / "certified.json").write_text("{}")
         RunDir.open(out).checkpoint()

@@ -168,7 +168,7 @@ def test_tampered_certificates_are_rejected(case: tuple[Region, Region, bool], d
     assert accepted == independent.valid(bad), f"checker and re-derivation differ at {path}"
 
 
-EXPORT = json.loads((Path(__file__).parents[1] / "examples/reach9/certified.json").read_text())
+EXPORT = json.loads((Path(__file__).parent / "corpus" / "reach9_export.json").read_text())
 
 
 def _places(doc: Any, path: tuple[Any, ...] = ()) -> list[tuple[tuple[Any, ...], Any]]:

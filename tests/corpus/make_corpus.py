@@ -1,4 +1,4 @@
-"""The hostile-input corpus, made from ``examples/reach9/certified.json``.
+"""The hostile-input corpus, made from ``tests/corpus/reach9_export.json`` (a reach9 export).
 
 Regenerate with ``python tests/corpus/make_corpus.py``. Each case is one of the audit's classes of
 input (issue #14). ``expected.json`` lists, for every file, the exit code and a message substring
@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
-EXAMPLE = HERE.parents[1] / "examples" / "reach9" / "certified.json"
+EXAMPLE = HERE / "reach9_export.json"
 BIG = "1e999999999"
 
 Case = tuple[Callable[[dict[str, Any]], Any], tuple[int, str], tuple[int, str]]
