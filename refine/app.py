@@ -14,15 +14,14 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from envs.edge import EdgeEnvFactory
-from refine.book import RunBook
+from refine.book import LabelledLearner, RunBook
 from refine.config import DEFAULT_SCENARIO, RESUMABLE, RunConfig, default_out
-from refine.learn import EdgePolicy, LearnConfig, LearnResult, get_learner
+from refine.learn import EdgePolicy, LearnResult
 from refine.learn.policy import edge_tag
 from refine.logs import run_log
 from refine.loop import AcceptedStep, Attempt, RefinementRun, RunHooks
@@ -71,45 +70,6 @@ def resolve(target: str, seed: int = 0) -> Target:
     # runs out of the source start in the spec's initial region, whatever the env's default
     initial = spec.regions[spec.initial] if spec.initial else None
     return Target(name, spec, spec.compile(), edge_env_factory(env, initial=initial, **extra))
-
-
-class LabelledLearner:
-    """The run's learner, giving every learn call its own TensorBoard directory: ``coarse``,
-    ``resume-step<k>``, or ``step<k>.<i>-<procedure>`` for the i-th candidate of step k."""
-
-    def __init__(self, name: str, config: LearnConfig, tensorboard: Path | None) -> None:
-        self.name = name
-        self.config = config
-        self.tensorboard = tensorboard
-        self.label = "coarse"
-        #: set once the loop exists: a learn call during a verified attempt is that candidate's
-        self.run: RefinementRun | None = None
-        #: the labels of the learn calls finished in this process
-        self.labels: list[str] = []
-
-    def learn(
-        self,
-        graph: AbstractGraph,
-        factory: EdgeEnvFactory,
-        *,
-        reuse: Mapping[EdgeKey, Any] | None = None,
-        on_edge: Any = None,
-    ) -> LearnResult:
-        label = self._label()
-        cfg = self.config
-        if self.tensorboard is not None:
-            cfg = cfg.replace(log_dir=str(self.tensorboard / label))
-        out = get_learner(self.name, cfg).learn(graph, factory, reuse=reuse, on_edge=on_edge)
-        self.labels.append(label)
-        return out
-
-    def _label(self) -> str:
-        atts = self.run.attempts if self.run is not None else []
-        if atts and atts[-1].verified and atts[-1].p_after is None:  # being trained now
-            a = atts[-1]
-            i = sum(1 for b in atts if b.step == a.step)
-            return f"step{a.step}.{i}-{a.procedure}"
-        return self.label
 
 
 @dataclass

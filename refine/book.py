@@ -1,5 +1,6 @@
 """The books of one run: the success history, the attempts, what a checkpoint's state and
-summary hold, the training budget as it is really spent, and the run-level TensorBoard curve.
+summary hold, the training budget as it is really spent, the TensorBoard labels of the learn
+calls and the run-level TensorBoard curve.
 
 A run's numbers live here, apart from the files (:mod:`refine.run`) and the flow
 (:mod:`refine.app`), so that the state a checkpoint commits and the summary a user reads are made
@@ -9,18 +10,58 @@ from one record.
 from __future__ import annotations
 
 import shutil
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from envs.edge import EdgeEnvFactory
 from refine.config import RunConfig
-from refine.learn import LearnConfig, LearnResult
+from refine.learn import LearnConfig, LearnResult, get_learner
 from refine.learn.callbacks import most_timesteps
-from refine.loop import Attempt
-from spectrl.graph import EdgeKey
+from refine.loop import Attempt, RefinementRun
+from spectrl.graph import AbstractGraph, EdgeKey
 from verify.export import CertifiedChain
 
 SUMMARY_FORMAT = "autospec.summary"
+
+
+class LabelledLearner:
+    """The run's learner, giving every learn call its own TensorBoard directory: ``coarse``,
+    ``resume-step<k>``, or ``step<k>.<i>-<procedure>`` for the i-th candidate of step k."""
+
+    def __init__(self, name: str, config: LearnConfig, tensorboard: Path | None) -> None:
+        self.name = name
+        self.config = config
+        self.tensorboard = tensorboard
+        self.label = "coarse"
+        #: set once the loop exists: a learn call during a verified attempt is that candidate's
+        self.run: RefinementRun | None = None
+        #: the labels of the learn calls finished in this process
+        self.labels: list[str] = []
+
+    def learn(
+        self,
+        graph: AbstractGraph,
+        factory: EdgeEnvFactory,
+        *,
+        reuse: Mapping[EdgeKey, Any] | None = None,
+        on_edge: Any = None,
+    ) -> LearnResult:
+        label = self._label()
+        cfg = self.config
+        if self.tensorboard is not None:
+            cfg = cfg.replace(log_dir=str(self.tensorboard / label))
+        out = get_learner(self.name, cfg).learn(graph, factory, reuse=reuse, on_edge=on_edge)
+        self.labels.append(label)
+        return out
+
+    def _label(self) -> str:
+        atts = self.run.attempts if self.run is not None else []
+        if atts and atts[-1].verified and atts[-1].p_after is None:  # being trained now
+            a = atts[-1]
+            i = sum(1 for b in atts if b.step == a.step)
+            return f"step{a.step}.{i}-{a.procedure}"
+        return self.label
 
 
 def budget(config: RunConfig, learn: LearnConfig) -> dict[str, int]:
