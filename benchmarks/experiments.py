@@ -81,7 +81,7 @@ def run_one(target: str, out: Path, config: Any, tag: dict[str, Any]) -> dict[st
         shutil.rmtree(out)
     load0 = os.getloadavg()
     t0 = time.perf_counter()
-    run = run_target(target, config, out, quiet=True, progress=False)
+    run = run_target(target, config, out, progress=False)
     seconds = time.perf_counter() - t0
     steps = sum(a.timesteps for a in run.attempts) + run.initial.total_timesteps
     return {

@@ -9,13 +9,29 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the CLI builds its options from this module: --verify runs without numpy
     from refine.learn import LearnConfig
     from refine.loop import RefineConfig
 
+#: what ``python -m refine`` runs with no command
+DEFAULT_SCENARIO = "reach9"
+#: options a resumed run may change (the numbers of the steps already taken do not depend on
+#: them); every other option is the run's own and a different value is refused
+RESUMABLE = ("max_refinements", "threads")
 LEARNERS = ("dirl", "lsts")
+
+
+def default_out(target: str, seed: int) -> Path:
+    """``runs/<name>-seed<seed>``: a spec file's stem, or the scenario name or env id (with
+    ``/`` replaced), as :func:`refine.app.resolve` names the target."""
+    path = Path(target)
+    name = path.stem if target.endswith(".toml") or path.exists() else target.replace("/", "_")
+    return Path("runs") / f"{name}-seed{seed}"
+
+
 PPO_CONFIGS = ("fast", "paper")
 SHAPINGS = ("center", "region")
 

@@ -22,6 +22,7 @@ from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
 from refine.learn.policy import EdgePolicy
 from refine.learn.ppo import ObsScaler, ScaledVecEnv, make_ppo
 from refine.learn.rollouts import EdgeRollouts
+from refine.learn.seeding import RngStreams
 
 
 class EdgeTrainer:
@@ -37,7 +38,10 @@ class EdgeTrainer:
         self.checks: list[Check] = []
         self.seconds = 0.0
         self.eval_steps = 0
-        self.policy = self._new_policy()
+        #: this trainer's own global streams (PPO's seeding, action draws, minibatch shuffles)
+        self.rng = RngStreams(self._seed())
+        with self.rng.active():
+            self.policy = self._new_policy()
 
     def _counting(self) -> TaskFn:
         """The edge task, also counting the training episodes that reach the target."""
@@ -52,7 +56,7 @@ class EdgeTrainer:
 
     def _new_policy(self) -> EdgePolicy:
         job, ppo = self.job, self.job.config.ppo_config
-        seed = job.seed("train" if self.attempt == 0 else f"train{self.attempt}")
+        seed = self._seed()
         starts = job.prefix if job.prefix is not None else job.sampler(self.factory)
         # a replaying factory also takes a prefix as its starts (envs.edge)
         make: Callable[..., VecEnv] = self.factory.make
@@ -70,6 +74,9 @@ class EdgeTrainer:
         return EdgePolicy(
             job.edge, model, ppo, t.target_point, job.horizon, t.params(), 0, seed, scaler
         )
+
+    def _seed(self) -> int:
+        return self.job.seed("train" if self.attempt == 0 else f"train{self.attempt}")
 
     @property
     def best(self) -> float:
@@ -96,7 +103,8 @@ class EdgeTrainer:
         t0 = time.perf_counter()
         model = self.policy.model
         before = model.num_timesteps
-        model.learn(total_timesteps=max(timesteps, 1), reset_num_timesteps=False)
+        with self.rng.active():  # independent of any other trainer's chunks in between
+            model.learn(total_timesteps=max(timesteps, 1), reset_num_timesteps=False)
         done = model.num_timesteps - before
         self.policy.timesteps += done
         self.timesteps += done
