@@ -3,7 +3,7 @@
 ::
 
     name = "nine-rooms-reach"
-    env = "autospec/NineRoomsReach-v0"   # optional Gymnasium id
+    env = "autospec/NineRoomsReach-v0"   # optional Gymnasium id (or an [env] table below)
     dim = 2
     coords = ["x", "y"]                  # optional coordinate names (length dim)
     initial = "start"                    # optional: the initial-state region (graph source)
@@ -20,7 +20,9 @@ A region is a table with exactly one of ``box = {lo, hi}``, ``polytope = {A, b, 
 ``difference = {of = r, minus = r}`` or ``complement = r``, where each ``r`` is such a table or
 the name of another region. Numbers are ints, decimals (read exactly from their text: ``0.1`` is
 ``1/10``) or ``"p/q"`` strings. Every named region must be non-empty; ``achieve`` targets and the
-initial region must also be bounded (they are sampled and drawn). Errors are
+initial region must also be bounded (they are sampled and drawn). Instead of an ``env`` string, an
+``[env]`` table may name any Gymnasium environment and say how the regions see its observations
+(:mod:`spectrl.envtable`). Errors are
 :class:`~spectrl.errors.SpecError` messages ``file:line:col: what was expected``.
 
 A spec file may come from anyone (an export records one), so its work is bounded before it is
@@ -41,13 +43,14 @@ from typing import Any
 
 from spectrl.atomic import atomic_write_text
 from spectrl.compile import compile_formula
+from spectrl.envtable import EnvTable, env_locations, parse_env_table
 from spectrl.errors import AutoSpecError, SpecError
 from spectrl.formula import NAME_RE, Formula, achieve_targets, check_name, format_formula
 from spectrl.graph import AbstractGraph
 from spectrl.parser import FormulaSyntaxError, parse_formula, tokenize
 from spectrl.regions import Polytope, Region
-from spectrl.regions.rational import exact, parse_number, show_number
-from spectrl.tomltext import Locator, key_text, value_text
+from spectrl.regions.rational import exact, show_number
+from spectrl.tomltext import BadNumber, Locator, key_text, parse_float, value_text
 
 TOP_KEYS = ("name", "env", "dim", "coords", "initial", "formula", "description", "regions")
 KINDS = ("box", "polytope", "union", "intersection", "difference", "complement")
@@ -79,6 +82,8 @@ class Spec:
     initial: str | None = None
     description: str | None = None
     definitions: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    #: the ``[env]`` table (``env`` is then its id)
+    env_table: EnvTable | None = None
 
     def compile(self) -> AbstractGraph:
         init = None if self.initial is None else self.regions[self.initial]
@@ -88,7 +93,7 @@ class Spec:
         out = [f"name = {value_text(self.name)}"]
         if self.description is not None:
             out.append(f"description = {value_text(self.description)}")
-        if self.env is not None:
+        if self.env is not None and self.env_table is None:
             out.append(f"env = {value_text(self.env)}")
         out.append(f"dim = {self.dim}")
         if self.coords is not None:
@@ -96,6 +101,8 @@ class Spec:
         if self.initial is not None:
             out.append(f"initial = {value_text(self.initial)}")
         out.append(f"formula = {value_text(format_formula(self.formula))}")
+        if self.env_table is not None:
+            out.extend(["", *self.env_table.to_toml()])
         for rname, reg in self.regions.items():
             defn = self.definitions.get(rname) or _region_definition(reg)
             out.append("")
@@ -127,27 +134,6 @@ def loads_spec(text: str, filename: str = "<string>") -> Spec:
 
 
 # ----------------------------------------------------------------------------- loading
-class _BadNumber:
-    """What ``tomllib`` hands us for a float we refuse (``nan``, ``1e999999999``): kept so the
-    error can say where, instead of computing ``10**999999999``."""
-
-    def __init__(self, text: str, why: str) -> None:
-        self.text, self.why = text, why
-
-    def __repr__(self) -> str:
-        return show_number(self.text)
-
-
-def _parse_float(text: str) -> Fraction | _BadNumber:
-    t = text.replace("_", "")
-    if t.lstrip("+-") in ("nan", "inf"):
-        return _BadNumber(t, f"is {t}; regions need finite numbers")
-    try:
-        return parse_number(t)
-    except AutoSpecError as exc:
-        return _BadNumber(t, str(exc).removeprefix("coefficient "))
-
-
 def _nesting(text: str) -> int:
     """How deeply arrays and inline tables nest, found without recursing (``tomllib`` recurses
     once per level, so a deep file would exhaust the stack before it is rejected)."""
@@ -182,7 +168,6 @@ class _Loader:
                     f"unknown key {k!r}; a spec file has {', '.join(TOP_KEYS)}", self.at_key(k)
                 )
         name = self.string(doc, "name", required=True)
-        env = self.string(doc, "env")
         description = self.string(doc, "description")
         dim, coords = self.shape(doc)
         regions = doc.get("regions")
@@ -209,6 +194,7 @@ class _Loader:
         ftext = self.string(doc, "formula", required=True)
         assert ftext is not None and name is not None
         formula = self.formula(ftext)
+        env, table = self.environment(doc.get("env"), dim)
         return Spec(
             name=name,
             dim=dim,
@@ -219,7 +205,20 @@ class _Loader:
             initial=initial,
             description=description,
             definitions={k: self.normal(v) for k, v in regions.items()},
+            env_table=table,
         )
+
+    def environment(self, v: Any, dim: int) -> tuple[str | None, EnvTable | None]:
+        """``env``: a Gymnasium id, or an ``[env]`` table (checked here as text only)."""
+        if v is None or isinstance(v, str):
+            return self.string({"env": v}, "env"), None
+        where = env_locations(self.text)
+        for rname in self.resolved:
+            pos = self.loc.region(rname)
+            if pos is not None:
+                where[f"regions.{rname}"] = pos
+        table = parse_env_table(v, dim, self.file, where)
+        return table.id, table
 
     def toml(self) -> dict[str, Any]:
         """The parsed file, its size and nesting checked before tomllib sees it."""
@@ -228,7 +227,7 @@ class _Loader:
         if _nesting(self.text) > MAX_NESTING:
             raise self.fail(f"arrays and tables nest more than {MAX_NESTING} deep")
         try:
-            return tomllib.loads(self.text, parse_float=_parse_float)
+            return tomllib.loads(self.text, parse_float=parse_float)
         except tomllib.TOMLDecodeError as exc:
             raise SpecError(f"{self.file}: not valid TOML: {exc}") from exc
         except ValueError as exc:  # int() refuses integers of more than 4300 digits
@@ -391,7 +390,7 @@ class _Loader:
 
     def numbers(self, v: list[Any], what: str, where: tuple[int, int] | None) -> None:
         for i, x in enumerate(v):
-            if isinstance(x, _BadNumber):
+            if isinstance(x, BadNumber):
                 raise self.fail(f"{what}[{i}] {x.why}", where)
             if isinstance(x, bool) or not isinstance(x, int | Fraction | str):
                 raise self.fail(f'{what}[{i}]: expected a number or a "p/q" string', where)

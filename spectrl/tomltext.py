@@ -13,6 +13,30 @@ from decimal import Decimal, localcontext
 from fractions import Fraction
 from typing import Any
 
+from spectrl.errors import AutoSpecError
+from spectrl.regions.rational import parse_number, show_number
+
+
+class BadNumber:
+    """What ``tomllib`` hands us for a float we refuse (``nan``, ``1e999999999``): kept so the
+    error can say where, instead of computing ``10**999999999``."""
+
+    def __init__(self, text: str, why: str) -> None:
+        self.text, self.why = text, why
+
+    def __repr__(self) -> str:
+        return show_number(self.text)
+
+
+def parse_float(text: str) -> Fraction | BadNumber:
+    t = text.replace("_", "")
+    if t.lstrip("+-") in ("nan", "inf"):
+        return BadNumber(t, f"is {t}; regions need finite numbers")
+    try:
+        return parse_number(t)
+    except AutoSpecError as exc:
+        return BadNumber(t, str(exc).removeprefix("coefficient "))
+
 
 class Locator:
     def __init__(self, text: str) -> None:
