@@ -1,14 +1,17 @@
-"""Edge environments for any Gymnasium environment, started by replaying the path policy.
+"""Edge environments for any Gymnasium environment: copies stepped as a batch, started from the
+environment's own reset, from a restored state, or by replaying the path policy.
 
 docs/DESIGN.md §7: a third-party environment usually cannot restore a state, so an edge out of a
 vertex ``u`` other than the source is started by resetting the environment and running the path
 policy to ``u`` (the edge policies along the best path, each until its target region is reached)
-before handing over to the edge being trained or evaluated. Slower than restoring a state, but
-it needs nothing but a Gymnasium environment with a ``Box`` observation space and a map
-``state_fn`` from its observations to the coordinates the regions live in.
+before handing over to the edge being trained or evaluated. An environment that can restore a
+state (a ``set_state(env, state)`` function: the fast path) starts there directly instead, like
+the project's own environments. Edges out of the source start from the environment's own reset.
 
-The edge policies observe the environment's observation concatenated with the target point, so
-one environment serves every edge.
+The copies live in an :class:`envs.pool.EnvPool` (made once, reused by every vec env, in this
+process or in worker processes); a batch call steps all the copies it names. The edge policies
+observe the environment's features (its flattened observation, or a part of it) concatenated
+with the target point, so one environment serves every edge.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices
 
 from envs.edge import FactoryBase, Prefix
+from envs.pool import EnvPool, EnvRecipe, Observe, SetState
 from envs.types import FloatArray, ObsArray, Sampler, TaskFn
 from envs.vecenv import EdgeVecEnv, Moved
 from spectrl.errors import LearnError
@@ -32,6 +36,24 @@ from spectrl.pathfollow import PathFollower
 StateFn = Callable[[Any], Any]
 #: ``(last edge of the replayed prefix or None, prefix ok, start state)``
 StartRecord = tuple[EdgeKey | None, bool, FloatArray]
+#: the spec-space start state of a reset (None: the environment's own reset) and its seed
+ResetPlan = tuple[FloatArray | None, int | None]
+
+
+class StateFnObserve:
+    """:data:`~envs.pool.Observe` for a ``Box`` observation: the features are the flattened
+    observation, the state is ``state_fn(observation)``."""
+
+    def __init__(self, state_fn: StateFn, state_dim: int) -> None:
+        self.state_fn = state_fn
+        self.state_dim = int(state_dim)
+
+    def __call__(self, obs: Any) -> tuple[FloatArray, FloatArray]:
+        s: FloatArray = np.asarray(self.state_fn(obs), dtype=np.float64).reshape(-1)
+        if s.shape != (self.state_dim,):
+            raise LearnError(f"state_fn returned shape {s.shape}, expected ({self.state_dim},)")
+        f: FloatArray = np.asarray(obs, np.float64).reshape(-1)
+        return f, s
 
 
 def _target_space(
@@ -51,13 +73,14 @@ def _target_space(
 
 
 class GymReplayVecEnv(EdgeVecEnv):
-    """``num_envs`` Gymnasium environments stepped in turn (DummyVecEnv style) for one edge.
+    """``num_envs`` copies of a Gymnasium environment (slots of ``pool``) for one edge.
 
-    Observations are ``concat(env observation, target point)`` (float32); ``task`` rewards and
-    terminates on the spec-space states ``state_fn(observation)`` (``None``: reward 0, no
-    termination); the environment's own termination also ends an episode, and episodes are
-    truncated after ``max_episode_steps`` steps or when the environment truncates (SB3
-    conventions of :class:`envs.vecenv.EdgeVecEnv`). Each reset runs ``prefix`` (see
+    Observations are ``concat(features, target point)`` (float32); ``task`` rewards and
+    terminates on the spec-space states (``None``: reward 0, no termination); the environment's
+    own termination also ends an episode, and episodes are truncated after
+    ``max_episode_steps`` steps or when the environment truncates (SB3 conventions of
+    :class:`envs.vecenv.EdgeVecEnv`). Each reset is planned by ``plan(k, rng)`` (a state to
+    restore, or None for the environment's own reset, and a seed), then runs ``prefix`` (see
     :meth:`_start`); the outcome is in ``reset_infos[k]["replay"]`` (and the step info of an
     auto-reset) as ``{"ok", "attempts", "steps"}``, and ``replay_ok[k]`` says whether env
     ``k``'s current episode started after a successful prefix. Env ``k`` is reset with seed
@@ -66,11 +89,14 @@ class GymReplayVecEnv(EdgeVecEnv):
 
     def __init__(
         self,
-        envs: Sequence[gym.Env[Any, Any]],
-        state_fn: StateFn,
+        pool: EnvPool,
+        features: gym.spaces.Box,
+        action_space: gym.spaces.Space[Any],
         state_dim: int,
+        num_envs: int,
         *,
         prefix: Prefix,
+        plan: Callable[[int, np.random.Generator, int | None], ResetPlan] | None,
         target: FloatArray,
         task: TaskFn | None,
         max_episode_steps: int,
@@ -79,27 +105,26 @@ class GymReplayVecEnv(EdgeVecEnv):
         seed: int | None,
         record: list[StartRecord] | None = None,
     ) -> None:
-        if not envs:
-            raise LearnError("a GymReplayVecEnv needs at least one environment")
-        space = envs[0].observation_space
-        if not isinstance(space, gym.spaces.Box):
-            raise LearnError(f"the environment's observation space must be a Box, got {space}")
-        self.envs = list(envs)
-        self.state_fn = state_fn
+        n = int(num_envs)
+        if n < 1:
+            raise LearnError("num_envs must be >= 1")
+        self.pool = pool
+        self.slots = pool.lease(n)
         self.state_dim = int(state_dim)
         self.prefix = tuple(prefix)
+        self.plan = plan
         self.max_replays = int(max_replays)
         self.record = record
-        n = len(self.envs)
-        self.obs_dim = int(np.prod(space.shape))
+        self.obs_dim = int(np.prod(features.shape))
         self.targets: FloatArray = np.tile(self._point(target), (n, 1))
         self.raw: NDArray[np.float64] = np.zeros((n, self.obs_dim))
         self.states: FloatArray = np.zeros((n, self.state_dim))
         self.replay_ok = np.zeros(n, dtype=bool)
+        self._rngs = [np.random.default_rng() for _ in range(n)]
         super().__init__(
             n,
-            _target_space(space, self.state_dim, bounds),
-            envs[0].action_space,
+            _target_space(features, self.state_dim, bounds),
+            action_space,
             task=task,
             max_episode_steps=max_episode_steps,
         )
@@ -113,15 +138,9 @@ class GymReplayVecEnv(EdgeVecEnv):
             raise LearnError(f"a target point must have {self.state_dim} coordinates")
         return arr
 
-    def _state(self, obs: Any) -> FloatArray:
-        s: FloatArray = np.asarray(self.state_fn(obs), dtype=np.float64).reshape(-1)
-        if s.shape != (self.state_dim,):
-            raise LearnError(f"state_fn returned shape {s.shape}, expected ({self.state_dim},)")
-        return s
-
-    def _set(self, k: int, obs: Any) -> None:
-        self.raw[k] = np.asarray(obs, np.float64).reshape(-1)
-        self.states[k] = self._state(obs)
+    def _set(self, idx: Sequence[int], features: FloatArray, states: FloatArray) -> None:
+        self.raw[idx] = features.reshape(len(idx), self.obs_dim)
+        self.states[idx] = states.reshape(len(idx), self.state_dim)
 
     def _obs(self, idx: Sequence[int] | NDArray[np.int64], targets: FloatArray) -> ObsArray:
         out: ObsArray = np.concatenate([self.raw[idx], targets], axis=1).astype(np.float32)
@@ -141,11 +160,32 @@ class GymReplayVecEnv(EdgeVecEnv):
         self.targets = arr.copy()
         return self.observations()
 
-    # -- starting: reset, then replay the prefix ----------------------------------------------
-    def _reset_env(self, k: int, seed: int | None) -> None:
-        obs, _ = self.envs[k].reset(seed=seed)
-        self._set(k, obs)
-        self.steps[k] = 0
+    def _clip(self, actions: Any, k: int) -> list[Any]:
+        space = self.action_space
+        if isinstance(space, gym.spaces.Box):
+            a = np.asarray(actions, dtype=space.dtype).reshape(k, *space.shape)
+            return list(np.clip(a, space.low, space.high))
+        return list(actions)
+
+    def _step(self, idx: list[int], actions: Any) -> tuple[Any, Any, list[dict[str, Any]]]:
+        """Step the envs ``idx``; returns their terminated and truncated flags and infos."""
+        f, s, term, trunc, infos = self.pool.step(
+            [self.slots[k] for k in idx], self._clip(actions, len(idx))
+        )
+        self._set(idx, f, s)
+        return term, trunc, infos
+
+    # -- starting: reset (or restore), then replay the prefix --------------------------------
+    def _reset_envs(self, idx: list[int], seeds: list[int | None]) -> None:
+        plans = [
+            self.plan(k, self._rngs[k], sd) if self.plan is not None else (None, sd)
+            for k, sd in zip(idx, seeds, strict=True)
+        ]
+        f, s = self.pool.reset(
+            [self.slots[k] for k in idx], [p[1] for p in plans], [p[0] for p in plans]
+        )
+        self._set(idx, f, s)
+        self.steps[idx] = 0
 
     def _run_prefix(self, idx: list[int]) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
         """Run the prefix path policy in the envs ``idx`` (just reset); returns whether each
@@ -165,31 +205,21 @@ class GymReplayVecEnv(EdgeVecEnv):
             live = np.flatnonzero(follow.alive)
             rows = [idx[j] for j in live]
             obs = self._obs(rows, tps[follow.segment[live]])
-            acts: list[Any] = [None] * len(live)
+            acts: NDArray[Any] | None = None
             for i, e in enumerate(p):
                 sel = follow.segment[live] == i
                 if sel.any():
-                    a = e.policy.act(obs[sel], e.deterministic)
-                    for pos, act in zip(np.flatnonzero(sel).tolist(), a, strict=True):
-                        acts[pos] = act
+                    a = np.asarray(e.policy.act(obs[sel], e.deterministic))
+                    if acts is None:
+                        acts = np.zeros((len(live), *a.shape[1:]), a.dtype)
+                    acts[sel] = a
+            term, trunc, _ = self._step(rows, acts)
+            used[live] += 1
             over = np.zeros(len(idx), dtype=bool)
-            for pos, j in enumerate(live.tolist()):
-                k = idx[j]
-                o, _r, term, trunc, _info = self.envs[k].step(self._clip(acts[pos]))
-                self._set(k, o)
-                used[j] += 1
-                over[j] = term or trunc  # the environment's episode is over: nothing to hand over
+            over[live] = term | trunc  # the environment's episode is over: nothing to hand over
             follow.stop(over)
             follow.tick()
         return follow.completed, used
-
-    def _clip(self, action: Any) -> Any:
-        space = self.action_space
-        if isinstance(space, gym.spaces.Box):
-            return np.clip(
-                np.asarray(action, dtype=space.dtype).reshape(space.shape), space.low, space.high
-            )
-        return action
 
     def _start(
         self, idx: list[int], seeds: list[int | None], options: list[dict[str, Any]]
@@ -199,12 +229,18 @@ class GymReplayVecEnv(EdgeVecEnv):
         attempt ended (``ok`` False). Only the first attempt uses the env's seed."""
         info: dict[int, dict[str, Any]] = {k: {"ok": False, "attempts": 0, "steps": 0} for k in idx}
         seed_of = dict(zip(idx, seeds, strict=True))
+        for k, sd in seed_of.items():
+            if sd is not None:
+                self._rngs[k] = np.random.default_rng(sd)
         pending = list(idx)
         while pending:
+            self._reset_envs(pending, [seed_of.pop(k, None) for k in pending])
             for k in pending:
-                self._reset_env(k, seed_of.pop(k, None))
                 info[k]["attempts"] += 1
-            ok, used = self._run_prefix(pending)
+            if not self.prefix:
+                ok, used = np.ones(len(pending), bool), np.zeros(len(pending), np.int64)
+            else:
+                ok, used = self._run_prefix(pending)
             for k, good, u in zip(pending, ok.tolist(), used.tolist(), strict=True):
                 info[k]["ok"] = bool(good)
                 info[k]["steps"] += int(u)
@@ -222,28 +258,21 @@ class GymReplayVecEnv(EdgeVecEnv):
 
     # -- EdgeVecEnv -------------------------------------------------------------------------
     def _move(self, actions: NDArray[Any]) -> Moved:
-        n = self.num_envs
-        term = np.zeros(n, dtype=bool)
-        trunc = np.zeros(n, dtype=bool)
-        infos: list[dict[str, Any]] = []
-        for k in range(n):
-            o, _r, t, tr, info = self.envs[k].step(self._clip(actions[k]))
-            self._set(k, o)
-            term[k], trunc[k] = bool(t), bool(tr)
-            infos.append(dict(info))
+        term, trunc, infos = self._step(list(range(self.num_envs)), actions)
         return self.states.copy(), term, trunc, infos
 
     def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        if self.slots:
+            self.pool.release(self.slots)
+            self.slots = []
 
     # -- SB3 plumbing: these envs are real Gymnasium envs ----------------------------------------
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        return [getattr(self.envs[k], attr_name) for k in self._idx(indices)]
+        return [self.pool.call(self.slots[k], attr_name) for k in self._idx(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         for k in self._idx(indices):
-            setattr(self.envs[k], attr_name, value)
+            self.pool.call(self.slots[k], "__setattr__", attr_name, value)
 
     def env_method(
         self,
@@ -253,76 +282,136 @@ class GymReplayVecEnv(EdgeVecEnv):
         **method_kwargs: Any,
     ) -> list[Any]:
         return [
-            getattr(self.envs[k], method_name)(*method_args, **method_kwargs)
+            self.pool.call(self.slots[k], method_name, *method_args, **method_kwargs)
             for k in self._idx(indices)
         ]
 
     def env_is_wrapped(
         self, wrapper_class: type[gym.Wrapper[Any, Any, Any, Any]], indices: VecEnvIndices = None
     ) -> list[bool]:
-        out = []
-        for k in self._idx(indices):
-            env: Any = self.envs[k]
-            found = False
-            while isinstance(env, gym.Wrapper):
-                if isinstance(env, wrapper_class):
-                    found = True
-                    break
-                env = env.env
-            out.append(found)
-        return out
+        return [False for _ in self._idx(indices)]
+
+
+def features_space(space: gym.spaces.Space[Any]) -> gym.spaces.Box:
+    """The policy features of a ``Box`` observation space: the flattened box."""
+    if not isinstance(space, gym.spaces.Box):
+        raise LearnError(f"the environment's observation space must be a Box, got {space}")
+    return gym.spaces.Box(
+        np.asarray(space.low, np.float64).reshape(-1),
+        np.asarray(space.high, np.float64).reshape(-1),
+        dtype=np.float64,
+    )
 
 
 class GymReplayFactory(FactoryBase):
-    """An :class:`~envs.edge.EdgeEnvFactory` (with the replay extension,
-    ``replays = True``) for any Gymnasium environment with a ``Box`` observation space.
+    """An :class:`~envs.edge.EdgeEnvFactory` for any Gymnasium environment; without
+    ``set_state`` it has the replay extension (``replays = True``).
 
-    * ``make_env()``: a fresh environment (one per env of every vec env made; closed with it).
-    * ``state_fn(observation)``: the spec-space state, ``(state_dim,)``.
+    * ``make_env()``: a fresh environment (copies are made once and reused, see
+      :class:`envs.pool.EnvPool`; ``workers > 0`` puts them in worker processes).
+    * ``state_fn(observation)``: the spec-space state, ``(state_dim,)``, of a ``Box``
+      observation; or ``observe`` (:data:`~envs.pool.Observe`) with ``features`` (the space of
+      the policy features it returns), for any observation space.
     * ``horizon``: the task's episode length in steps; ``bounds``: a box containing every
       reachable state (centres unbounded target regions and bounds the target part of the
       observation space), or ``None``.
+    * ``set_state(env, state) -> observation``: restores a spec-space state in a just reset
+      copy. With it, starts are restored (array rows or sampler draws) and no prefix is ever
+      replayed (``replays = False``).
     * ``max_replays``: resets tried per start before an env starts after a failed prefix
       (``info["replay"]["ok"]`` False).
     * ``record_starts``: keep ``(last prefix edge or None, prefix ok, start state)`` of every
       start in ``self.starts_log`` (for tests and diagnostics).
 
-    Starts that are samplers or arrays are ignored (the environment cannot restore a state):
-    every env starts from the environment's own ``reset(seed=...)`` -- the source's edges -- or,
-    given a :data:`~envs.edge.Prefix`, from where the replayed path policy hands
-    over. :meth:`initial_states` resets a spare environment with seeds drawn from ``rng``.
+    Edges out of the source start from the environment's own ``reset(seed=...)``: without a
+    setter every start does (samplers and arrays are ignored); with one, a start drawn by
+    :meth:`initial_states` (or that sampler itself) is reproduced by resetting with its seed.
     """
-
-    replays = True
 
     def __init__(
         self,
         make_env: Callable[[], gym.Env[Any, Any]],
-        state_fn: StateFn,
+        state_fn: StateFn | None,
         state_dim: int,
         horizon: int,
         bounds: tuple[FloatArray, FloatArray] | None = None,
         *,
         max_replays: int = 10,
         record_starts: bool = False,
+        set_state: SetState | None = None,
+        workers: int = 0,
+        observe: Observe | None = None,
+        features: gym.spaces.Box | None = None,
     ) -> None:
         if int(max_replays) < 1:
             raise LearnError(f"max_replays must be >= 1, got {max_replays}")
         super().__init__(state_dim, horizon, bounds)
+        if observe is None:
+            if state_fn is None:
+                raise LearnError("give state_fn (a Box observation) or observe and features")
+            observe = StateFnObserve(state_fn, state_dim)
         self.make_env = make_env
-        self.state_fn = state_fn
+        self.recipe = EnvRecipe(make_env, observe, set_state)
+        self.replays = set_state is None
+        self.workers = int(workers)
         self.max_replays = int(max_replays)
         self.starts_log: list[StartRecord] | None = [] if record_starts else None
+        self._features = features
         self._spare: gym.Env[Any, Any] | None = None
+        self._pool: EnvPool | None = None
+        self._seed_of: dict[bytes, int] = {}
 
-    def initial_states(self, rng: np.random.Generator, n: int) -> FloatArray:
+    @property
+    def spare(self) -> gym.Env[Any, Any]:
+        """A copy in this process (spaces, initial states)."""
         if self._spare is None:
             self._spare = self.make_env()
+        return self._spare
+
+    @property
+    def pool(self) -> EnvPool:
+        if self._pool is None:
+            self._pool = EnvPool(self.recipe, self.workers)
+        return self._pool
+
+    def features(self) -> gym.spaces.Box:
+        if self._features is None:
+            self._features = features_space(self.spare.observation_space)
+        return self._features
+
+    def initial_states(self, rng: np.random.Generator, n: int) -> FloatArray:
         out: FloatArray = np.zeros((n, self._state_dim))
         for i, s in enumerate(rng.integers(0, 2**31 - 1, size=n).tolist()):
-            obs, _ = self._spare.reset(seed=int(s))
-            out[i] = np.asarray(self.state_fn(obs), np.float64).reshape(-1)
+            obs, _ = self.spare.reset(seed=int(s))
+            out[i] = self.recipe.observe(obs)[1]
+            if not self.replays:
+                if len(self._seed_of) > 100_000:
+                    self._seed_of.clear()
+                self._seed_of[out[i].tobytes()] = int(s)
         return out
+
+    def _planner(
+        self, starts: Sampler | FloatArray | Prefix, n: int
+    ) -> Callable[[int, np.random.Generator, int | None], ResetPlan] | None:
+        """Where each reset starts: None (the environment's own reset) for a replaying
+        factory and for the source's own sampler; else a restored state."""
+        if self.replays or isinstance(starts, tuple):
+            return None
+        if callable(starts) and starts == self.initial_states:
+            return None
+        rows = None if callable(starts) else np.asarray(starts, np.float64).reshape(n, -1)
+        sampler = starts if callable(starts) else None
+
+        def plan(k: int, rng: np.random.Generator, seed: int | None) -> ResetPlan:
+            if rows is not None:
+                s = rows[k]
+            else:
+                assert sampler is not None
+                s = np.asarray(sampler(rng, 1), np.float64).reshape(-1)
+            own = self._seed_of.get(s.tobytes())
+            return (None, own) if own is not None else (s, seed)
+
+        return plan
 
     def make(
         self,
@@ -337,11 +426,17 @@ class GymReplayFactory(FactoryBase):
         if int(num_envs) < 1:
             raise LearnError("num_envs must be >= 1")
         prefix: Prefix = starts if isinstance(starts, tuple) else ()
+        if prefix and not self.replays:
+            raise LearnError("this factory restores states; it does not replay prefixes")
+        features = self.features()
         return GymReplayVecEnv(
-            [self.make_env() for _ in range(int(num_envs))],
-            self.state_fn,
+            self.pool,
+            features,
+            self.spare.action_space,
             self._state_dim,
+            int(num_envs),
             prefix=prefix,
+            plan=self._planner(starts, int(num_envs)),
             target=np.asarray(target, np.float64),
             task=task,
             max_episode_steps=max_episode_steps,
@@ -368,3 +463,6 @@ class GymReplayFactory(FactoryBase):
         if self._spare is not None:
             self._spare.close()
             self._spare = None
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None

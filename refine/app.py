@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,19 +22,26 @@ from verify.export import CertifiedChain
 
 @dataclass
 class Target:
-    """What a run learns: its name, the coarse spec, its graph and the environment factory."""
+    """What a run learns: its name, the coarse spec, its graph and the environment factory;
+    ``notes``: what resolving checked (e.g. the share of reset states in the initial region)."""
 
     name: str
     spec: Spec
     graph: AbstractGraph
     factory: EdgeEnvFactory
+    notes: tuple[str, ...] = ()
 
 
 def resolve(target: str, seed: int = 0) -> Target:
     """A scenario name, a registered environment id, or a spec file. ``seed`` picks the layout
-    of scenarios generated per seed (random100), for the spec and the environment alike."""
+    of scenarios generated per seed (random100), for the spec and the environment alike.
+
+    A spec file whose ``env`` is not one of the toolkit's scenarios (any Gymnasium id, or an
+    ``[env]`` table) runs on that environment (:mod:`envs.thirdparty`): the id, the map and the
+    regions are checked against it, and its own reset states must lie in β(source)."""
     from envs.adapters import edge_env_factory
     from envs.scenarios import layout_seeded
+    from envs.thirdparty import is_shipped, third_party
 
     path = Path(target)
     if target.endswith(".toml") or path.exists():
@@ -41,8 +49,13 @@ def resolve(target: str, seed: int = 0) -> Target:
         if spec.env is None:
             raise AutoSpecError(
                 f'{path}: the spec file names no environment; add `env = "<gymnasium id>"` '
-                "(see `python -m refine scenarios`)"
+                "or an [env] table (see `python -m refine scenarios` and the README)"
             )
+        if not is_shipped(spec):
+            bound, factory, notes = third_party(spec, path, seed)
+            for note in notes:
+                logging.getLogger("autospec").info(note)
+            return Target(path.stem, bound, bound.compile(), factory, tuple(notes))
         env, name, extra = spec.env, path.stem, dict[str, int]()
     else:
         from envs.scenarios import spec_for

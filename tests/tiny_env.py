@@ -1,0 +1,65 @@
+"""A tiny Gymnasium environment for the third-party tests, registered when this module is
+imported (a spec names the module in ``[env].modules``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+
+class TinyPoint(gym.Env[Any, NDArray[np.float32]]):
+    """A point in [-4, 4]^2 (float32 bounds, as most Gymnasium envs have) moved by
+    ``0.5 * action``; reset draws the start uniformly in ``[start_lo, start_hi]^2``.
+    ``dict_obs``: observe ``{"pos": (x, y), "noise": (1,)}`` instead of a Box."""
+
+    def __init__(
+        self, start_lo: float = 0.0, start_hi: float = 1.0, dict_obs: bool = False
+    ) -> None:
+        box = gym.spaces.Box(-4.0, 4.0, shape=(2,), dtype=np.float32)
+        self.observation_space: gym.spaces.Space[Any] = (
+            gym.spaces.Dict({"pos": box, "noise": gym.spaces.Box(0.0, 1.0, (1,), np.float32)})
+            if dict_obs
+            else box
+        )
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.lo, self.hi, self.dict_obs = float(start_lo), float(start_hi), dict_obs
+        self.pos = np.zeros(2)
+
+    def _obs(self) -> Any:
+        p = self.pos.astype(np.float32)
+        return {"pos": p, "noise": np.zeros(1, np.float32)} if self.dict_obs else p
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        super().reset(seed=seed)
+        self.pos = self.np_random.uniform(self.lo, self.hi, size=2)
+        return self._obs(), {}
+
+    def step(self, action: NDArray[np.float32]) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        a = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
+        self.pos = np.clip(self.pos + 0.5 * a, -4.0, 4.0)
+        return self._obs(), 0.0, False, False, {}
+
+
+def set_state(env: gym.Env[Any, Any], state: NDArray[np.float64]) -> Any:
+    """The fast path: put the point at ``state``."""
+    u: Any = env.unwrapped
+    u.pos = np.asarray(state, np.float64).copy()
+    return u._obs()
+
+
+def bad_set_state(env: gym.Env[Any, Any], state: NDArray[np.float64]) -> Any:
+    """A setter that does not restore."""
+    return env.unwrapped._obs()  # type: ignore[attr-defined]
+
+
+def xy(obs: Any) -> NDArray[np.float64]:
+    return np.asarray(obs["pos"], np.float64)
+
+
+if "tinyenvs/Point-v0" not in gym.registry:
+    gym.register("tinyenvs/Point-v0", entry_point=TinyPoint, max_episode_steps=40)
