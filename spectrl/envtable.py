@@ -63,7 +63,7 @@ class ObsMap:
         if self.function is not None:
             return self.function
         of = "the observation" if self.key is None else f"observation[{self.key!r}]"
-        return of if self.indices is None else f"{of}[{list(self.indices)}]"
+        return of if self.indices is None else f"coordinates {list(self.indices)} of {of}"
 
     def to_toml(self) -> str:
         if self.function is not None:

@@ -11,14 +11,15 @@ from numpy.typing import NDArray
 
 
 class TinyPoint(gym.Env[Any, NDArray[np.float32]]):
-    """A point in [-4, 4]^2 (float32 bounds, as most Gymnasium envs have) moved by
-    ``0.5 * action``; reset draws the start uniformly in ``[start_lo, start_hi]^2``.
+    """A point in [-4, 4]^2 moved by ``0.5 * action`` (observation bounds ±4.1 in float32, as
+    most Gymnasium envs have: not short rationals); reset draws the start uniformly in
+    ``[start_lo, start_hi]^2``.
     ``dict_obs``: observe ``{"pos": (x, y), "noise": (1,)}`` instead of a Box."""
 
     def __init__(
         self, start_lo: float = 0.0, start_hi: float = 1.0, dict_obs: bool = False
     ) -> None:
-        box = gym.spaces.Box(-4.0, 4.0, shape=(2,), dtype=np.float32)
+        box = gym.spaces.Box(-4.1, 4.1, shape=(2,), dtype=np.float32)
         self.observation_space: gym.spaces.Space[Any] = (
             gym.spaces.Dict({"pos": box, "noise": gym.spaces.Box(0.0, 1.0, (1,), np.float32)})
             if dict_obs

@@ -1,0 +1,204 @@
+"""A run's path policy, loaded from its directory and used on its environment.
+
+The path policy follows the best path of the final graph edge by edge (the hand-over machine of
+:mod:`spectrl.pathfollow`): each edge policy observes the environment's features and its edge's
+target point, and hands over at the first state in the next vertex's region. :class:`PathPolicy`
+does the bookkeeping the learners do (observation scaling, target points, switching edges by
+region membership), so a user calls :meth:`PathPolicy.predict` on raw observations, or
+:meth:`PathPolicy.rollout` to measure end-to-end success as the run did.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from envs.types import FloatArray
+from refine.chainfile import read_chain
+from refine.learn import EdgePolicy, load_policies, run_path
+from refine.learn.path import PathRollouts
+from spectrl.errors import AutoSpecError
+from spectrl.graph import AbstractGraph, EdgeKey
+from spectrl.pathfollow import PathFollower
+from spectrl.specfile import Spec
+
+
+class PathPolicy:
+    """The path policy of a run: ``predict`` one raw observation at a time (call ``reset`` at
+    the start of each episode), or ``rollout`` many episodes on the run's environment.
+
+    For a third-party environment (a spec with an ``[env]`` table) ``predict`` takes the
+    environment's own observation; for the toolkit's scenarios it takes the spec-space state
+    (the rooms' ``(x, y)``, Panda's end effector).
+    """
+
+    def __init__(
+        self,
+        graph: AbstractGraph,
+        path: tuple[str, ...],
+        policies: dict[EdgeKey, EdgePolicy],
+        spec: Spec,
+        target: str,
+        config: dict[str, Any],
+    ) -> None:
+        self.graph, self.path, self.spec, self.target = graph, path, spec, target
+        self.edges: list[EdgeKey] = [(path[i], path[i + 1]) for i in range(len(path) - 1)]
+        missing = [e for e in self.edges if e not in policies]
+        if missing:
+            raise AutoSpecError(f"no saved policy for the edges {missing} of the best path")
+        self.policies = {e: policies[e] for e in self.edges}
+        self.config = config
+        self.horizon = max(p.horizon for p in self.policies.values())
+        self.deterministic = bool(config.get("deterministic", False))
+        self._observe = self._observer()
+        self.reset()
+
+    def _observer(self) -> Any:
+        table = self.spec.env_table
+        if table is None:
+            return None
+        from envs.thirdparty import make_env, observer_for
+
+        _, env = make_env(table)
+        try:
+            return observer_for(table, env.observation_space, self.spec.dim)[0]
+        finally:
+            env.close()
+
+    # -- one observation at a time ------------------------------------------------------------
+    def reset(self) -> None:
+        """Start a new episode on the first edge of the path."""
+        e = self.edges
+        self.follow = PathFollower(
+            [self.graph.vertices[v] for _, v in e],
+            [self.graph.edges[x] for x in e],
+            [self.horizon] * len(e),
+            1,
+        )
+
+    @property
+    def edge(self) -> EdgeKey | None:
+        """The edge being followed (None once the path is complete or the run failed)."""
+        i = int(self.follow.segment[0])
+        return self.edges[i] if self.follow.alive[0] and i < len(self.edges) else None
+
+    @property
+    def done(self) -> bool:
+        return not bool(self.follow.alive[0])
+
+    @property
+    def completed(self) -> bool:
+        return bool(self.follow.completed[0])
+
+    def features(self, obs: Any) -> tuple[FloatArray, FloatArray]:
+        """The policy features and the spec-space state of one observation."""
+        if self._observe is not None:
+            f, s = self._observe(obs)
+            return np.asarray(f, np.float64), np.asarray(s, np.float64)
+        s = np.asarray(obs, np.float64).reshape(-1)[: self.spec.dim]
+        return s, s
+
+    def _policy_obs(self, feats: FloatArray, state: FloatArray, e: EdgeKey) -> NDArray[Any]:
+        tp = self.policies[e].target_point
+        if self._observe is None and self.spec.dim == 2:  # the rooms' (x, y, angle, distance)
+            from envs.rooms.dynamics import observations
+
+            return observations(state[None], np.asarray(tp)[None])
+        return np.concatenate([feats, tp])[None].astype(np.float32)
+
+    def predict(self, obs: Any, deterministic: bool | None = None) -> NDArray[np.float32]:
+        """The action for one observation; hands over to the next edge when the state enters
+        its target. After the path is complete (or failed) the last edge's policy keeps acting."""
+        feats, state = self.features(obs)
+        self.follow.observe(state[None])
+        i = min(int(self.follow.segment[0]), len(self.edges) - 1)
+        e = self.edges[i]
+        det = self.deterministic if deterministic is None else deterministic
+        act: NDArray[np.float32] = self.policies[e].act(self._policy_obs(feats, state, e), det)[0]
+        self.follow.tick()
+        return act
+
+    # -- many episodes on the run's environment -----------------------------------------------
+    def rollout(self, n: int = 100, seed: int = 1, deterministic: bool | None = None) -> Rollout:
+        """``n`` episodes of the path policy from the environment's initial states, judged by the
+        monitor on the final graph (``ζ ⊨ G``), as the run measured end-to-end success."""
+        from refine.app import resolve
+
+        det = self.deterministic if deterministic is None else deterministic
+        with tempfile.TemporaryDirectory() as tmp:
+            target = self.target
+            if not _is_scenario(target):
+                target = str(Path(tmp) / f"{self.spec.name}.toml")
+                self.spec.save(target)
+            factory = resolve(target, int(self.config.get("seed", 0))).factory
+            try:
+                tps = {e: p.target_point for e, p in self.policies.items()}
+                ro = run_path(
+                    factory, self.graph, self.path, self.policies, tps, n, seed, self.horizon, det
+                )
+            finally:
+                close = getattr(factory, "close", None)
+                if close is not None:
+                    close()
+        return Rollout(ro)
+
+
+def _is_scenario(target: str) -> bool:
+    from envs.scenarios import SCENARIOS
+    from envs.scenarios.ids import PANDA_NAMES, ROOMS_IDS
+
+    return target in SCENARIOS or target in ROOMS_IDS or target in PANDA_NAMES
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """End-to-end runs of a path policy: ``p_hat`` and its 95% Wilson interval ``ci``."""
+
+    runs: PathRollouts
+
+    @property
+    def n(self) -> int:
+        return self.runs.n
+
+    @property
+    def p_hat(self) -> float:
+        return self.runs.p_hat
+
+    @property
+    def ci(self) -> tuple[float, float]:
+        return self.runs.ci95()
+
+    @property
+    def trajectories(self) -> tuple[FloatArray, ...]:
+        return self.runs.trajectories
+
+
+def load_policy(run_dir: str | Path) -> PathPolicy:
+    """The final path policy of a run directory: the best path of its last graph (re-checked
+    with its certificates), the saved edge policies along it and the run's options."""
+    d = Path(run_dir)
+    chain = read_chain(d / "certified.json")
+    try:
+        summary = json.loads((d / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise AutoSpecError(f"{d}: cannot read summary.json: {exc}") from exc
+    final = summary.get("final") or {}
+    path = final.get("best_path")
+    if not path:
+        raise AutoSpecError(f"{d}: the run found no path from the source to a final vertex")
+    if chain.spec is None:
+        raise AutoSpecError(f"{d}/certified.json records no spec")
+    return PathPolicy(
+        chain.final,
+        tuple(path),
+        load_policies(d / "policies"),
+        chain.spec,
+        str(chain.meta.get("target", "")),
+        chain.meta,
+    )
