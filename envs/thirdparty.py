@@ -141,6 +141,8 @@ def factory_for(spec: Spec, table: EnvTable) -> tuple[GymReplayFactory, EnvTable
             raise table.error("map", f"cannot read a reset observation: {exc}") from exc
     finally:
         env.close()
+    if table.map is None:  # a Box of dim coordinates, read as it is: say so in the record
+        table = dataclasses.replace(table, map=ObsMap(indices=tuple(range(spec.dim))))
     qlo, qhi = outward(lo, hi)
     box = bounds_region(qlo, qhi)
     shown = show_box(qlo, qhi)
@@ -178,8 +180,6 @@ def factory_for(spec: Spec, table: EnvTable) -> tuple[GymReplayFactory, EnvTable
     )
     if setter is not None:
         check_setter(table, factory)
-    if table.map is None:
-        table = dataclasses.replace(table, map=ObsMap(indices=tuple(range(spec.dim))))
     return factory, table
 
 

@@ -1,0 +1,224 @@
+"""Third-party Gymnasium environments named by a spec's [env] table: every error with its
+message, the reset-state check, outward float32 bounds, the restore fast path, worker processes,
+and a run through the CLI that is certified."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tests.tiny_env  # registers tinyenvs/Point-v0
+from envs.gym_replay import GymReplayFactory
+from envs.thirdparty import factory_for, outward
+from refine.app import resolve
+from refine.cli import main
+from spectrl.errors import SpecError
+from spectrl.specfile import load_spec, loads_spec
+
+SPEC = """name = "tiny"
+dim = 2
+initial = "START"
+formula = "achieve MID; achieve GOAL"
+
+[env]
+id = "tinyenvs/Point-v0"
+modules = ["tests.tiny_env"]
+horizon = 20
+
+[regions.START]
+box = { lo = [0, 0], hi = [1, 1] }
+
+[regions.MID]
+box = { lo = [2, 0], hi = [3, 1] }
+
+[regions.GOAL]
+box = { lo = [2, 2], hi = [3, 3] }
+"""
+HORIZON = "horizon = 20"
+
+
+def _write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+ERRORS = [
+    # (change, where (line:col and field), what the message says)
+    (
+        ('id = "tinyenvs/Point-v0"', 'id = "tinyenvs/Pont-v0"'),
+        ":7:1: [env].id:",
+        "Did you mean: `Point`?",
+    ),
+    (
+        ('id = "tinyenvs/Point-v0"\nmodules = ["tests.tiny_env"]', 'id = "CartPol-v1"'),
+        ":7:1: [env].id:",
+        "Did you mean: `CartPole`?; if a package registers it, name that package in [env].modules",
+    ),
+    (('"tests.tiny_env"', '"tests.no_such_module"'), ":8:1: [env].modules:", "cannot import"),
+    (
+        (HORIZON, f"{HORIZON}\nmap = [0]"),
+        ":10:1: [env].map:",
+        "selects 1 coordinates [0], but dim = 2",
+    ),
+    ((HORIZON, f"{HORIZON}\nmap = [0, 7]"), ":10:1: [env].map:", "index 7 is out of range"),
+    (
+        ("lo = [2, 2], hi = [3, 3]", "lo = [12, 2], hi = [13, 3]"),
+        ":17:10: regions.GOAL:",
+        "region 'GOAL' lies outside the observation bounds [-4.1..4.1, -4.1..4.1]",
+    ),
+    (
+        (HORIZON, f"{HORIZON}\nkwargs = {{ dict_obs = true }}"),
+        ":6:1: [env].map:",
+        "the observation is a Dict with keys ['noise', 'pos']; name one",
+    ),
+    (
+        (HORIZON, f'{HORIZON}\nkwargs = {{ dict_obs = true }}\nmap = {{ key = "p" }}'),
+        ":11:1: [env].map:",
+        "the observation has no key 'p'",
+    ),
+    ((HORIZON, f"{HORIZON}\nkwargs = {{ wat = 1 }}"), ":10:1: [env].kwargs:", "unexpected keyword"),
+    (
+        (HORIZON, f'{HORIZON}\nset_state = "tests.tiny_env:bad_set_state"'),
+        ":10:1: [env].set_state:",
+        "must put env in that state and return its observation",
+    ),
+    (
+        (HORIZON, f'{HORIZON}\nset_state = "tests.tiny_env:nope"'),
+        ":10:1: [env].set_state:",
+        "cannot load tests.tiny_env:nope",
+    ),
+    ((HORIZON, f"{HORIZON}\nwat = 3"), ":10:1: [env].wat:", "unknown field 'wat'"),
+    ((HORIZON, "horizon = 0"), ":9:1: [env].horizon:", "expected an integer from 1"),
+    ((HORIZON, f"{HORIZON}\nmap = 'nomodule'"), ":10:1: [env].map:", "'package.module:function'"),
+]
+
+
+@pytest.mark.parametrize(("change", "where", "what"), ERRORS)
+def test_every_env_error_names_file_line_and_field(
+    tmp_path: Path, change: tuple[str, str], where: str, what: str
+) -> None:
+    assert change[0] in SPEC
+    p = _write(tmp_path, SPEC.replace(*change))
+    with pytest.raises(SpecError) as err:
+        resolve(str(p))
+    msg = str(err.value)
+    assert msg.startswith(f"{p}{where}"), msg
+    assert what in msg, msg
+
+
+def test_a_spec_whose_initial_region_misses_the_resets_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    p = _write(tmp_path, SPEC.replace(HORIZON, f"{HORIZON}\nkwargs = {{ start_hi = 1.5 }}"))
+    with pytest.raises(SpecError, match=r"refusing to run: only \d+ of 100 reset states"):
+        resolve(str(p))
+    assert main(["run", str(p), "--out", str(tmp_path / "run"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"{p}:12:10: regions.START: refusing to run" in err and "lie in β(START)" in err
+    assert not (tmp_path / "run" / "certified.json").exists()
+
+
+def test_resolving_reports_the_share_and_binds_the_map(tmp_path: Path) -> None:
+    tgt = resolve(str(_write(tmp_path, SPEC)))
+    assert "100 of 100 reset states of tinyenvs/Point-v0 (100%) lie in β(START)" in tgt.notes
+    assert tgt.spec.env_table is not None and tgt.spec.env_table.map is not None
+    assert tgt.spec.env_table.map.indices == (0, 1)  # the default map, made explicit
+    again = loads_spec(tgt.spec.to_toml())
+    assert again.env_table == tgt.spec.env_table and again.compile() == tgt.graph
+
+
+def test_float32_bounds_are_rounded_outward_to_short_rationals(tmp_path: Path) -> None:
+    f32 = np.float32
+    lo, hi = outward(
+        np.array([f32(-1.2), -np.inf, f32(3.4e38)]), np.array([f32(0.6), f32(4.1), f32(1)])
+    )
+    assert [str(x) for x in lo[:1]] == ["-1200001/1000000"] and lo[1] is None and lo[2] is None
+    assert [str(x) for x in hi] == ["600001/1000000", "41/10", "1"]
+    mc = (
+        'name = "mc"\nenv = "MountainCarContinuous-v0"\ndim = 2\ninitial = "S"\n'
+        'formula = "achieve G"\n[regions.S]\nbox = { lo = [-0.6, -0.01], hi = [-0.4, 0.01] }\n'
+        "[regions.G]\nbox = { lo = [0.45, -1], hi = [0.7, 1] }\n"
+    )
+    tgt = resolve(str(_write(tmp_path, mc, "mc.toml")))
+    assert tgt.factory.bounds is not None
+    assert np.allclose(tgt.factory.bounds[0], [-1.200001, -0.070001])
+    from refine.learn import target_point
+
+    centre = target_point(tgt.graph.vertices["G"], tgt.factory.bounds)  # no InvalidCoefficient
+    assert tgt.graph.vertices["G"].contains(centre[None])[0] and abs(centre[1]) < 0.071
+    assert tgt.spec.env == "MountainCarContinuous-v0" and 'id = "MountainCarContinuous-v0"' in (
+        tgt.spec.to_toml()
+    )
+
+
+def test_restore_fast_path_and_function_maps(tmp_path: Path) -> None:
+    spec = loads_spec(
+        SPEC.replace(
+            HORIZON,
+            f'{HORIZON}\nkwargs = {{ dict_obs = true }}\nmap = {{ key = "pos" }}\n'
+            'set_state = "tests.tiny_env:set_state"',
+        )
+    )
+    assert spec.env_table is not None
+    f, _ = factory_for(spec, spec.env_table)
+    assert not f.replays
+    init = f.initial_states(np.random.default_rng(0), 4)
+    starts = np.array([[2.5, 0.5], [0.1, 0.2], *init[:2]])
+    venv = f.make(4, task=None, starts=starts, target=np.zeros(2), seed=0, max_episode_steps=5)
+    venv.reset()
+    got = f.states(venv)
+    assert np.allclose(got, starts, atol=1e-6)  # restored, and the env's own resets reproduced
+    venv.close()
+    fn = loads_spec(
+        SPEC.replace(
+            HORIZON, f'{HORIZON}\nkwargs = {{ dict_obs = true }}\nmap = "tests.tiny_env:xy"'
+        )
+    )
+    assert fn.env_table is not None
+    g, _ = factory_for(fn, fn.env_table)
+    assert g.replays and g.features().shape == (3,)  # the whole (flattened) Dict observation
+    f.close()
+    g.close()
+
+
+def test_worker_processes_step_like_this_process() -> None:
+    def make(workers: int) -> GymReplayFactory:
+        return GymReplayFactory(
+            tests.tiny_env.TinyPoint, lambda o: np.asarray(o, np.float64), 2, 10, workers=workers
+        )
+
+    out = []
+    for workers in (0, 1):
+        f = make(workers)
+        venv = f.make(
+            3, task=None, starts=np.zeros((3, 2)), target=np.ones(2), seed=4, max_episode_steps=50
+        )
+        obs = [venv.reset()]
+        for _ in range(3):
+            obs.append(venv.step(np.tile([[1.0, -0.5]], (3, 1)))[0])
+        venv.close()
+        again = f.make(
+            2, task=None, starts=np.zeros((2, 2)), target=np.ones(2), seed=4, max_episode_steps=5
+        )
+        assert f.pool.size == 3  # copies are reused, not made again
+        again.close()
+        f.close()
+        out.append(np.array(obs))
+    assert np.array_equal(out[0], out[1])
+
+
+def test_a_third_party_env_through_the_cli_is_certified(tmp_path: Path) -> None:
+    p = _write(tmp_path, SPEC)
+    out = tmp_path / "run"
+    args = ["run", str(p), "--timesteps", "1024", "--n-eval", "16", "--max-refinements", "1"]
+    assert main([*args, "--out", str(out), "--no-progress", "--quiet", "--seed", "1"]) == 0
+    assert main(["--verify", str(out / "certified.json")]) == 0
+    meta = json.loads((out / "certified.json").read_text())["meta"]
+    recorded = loads_spec(meta["spec_toml"])
+    assert recorded.env_table is not None and recorded.env_table.id == "tinyenvs/Point-v0"
+    assert recorded.env_table.map is not None and recorded.env_table.map.indices == (0, 1)
+    assert load_spec(out / "spec.toml").env_table == recorded.env_table
