@@ -125,12 +125,21 @@ class PathPolicy:
         return act
 
     # -- many episodes on the run's environment -----------------------------------------------
-    def rollout(self, n: int = 100, seed: int = 1, deterministic: bool | None = None) -> Rollout:
-        """``n`` episodes of the path policy from the environment's initial states, judged by the
-        monitor on the final graph (``ζ ⊨ G``), as the run measured end-to-end success."""
+    def rollout(
+        self, n: int | None = None, seed: int | None = None, deterministic: bool | None = None
+    ) -> Rollout:
+        """``n`` episodes (default: the run's ``n_eval``) of the path policy from the
+        environment's initial states, judged by the monitor on the final graph (``ζ ⊨ G``), as
+        the run measured end-to-end success. ``seed`` defaults to the seed of the run's own
+        measurement: with deterministic actions the run's number comes back exactly."""
         from refine.app import resolve
+        from refine.learn import edge_seed
 
         det = self.deterministic if deterministic is None else deterministic
+        if n is None:
+            n = int(self.config.get("n_eval", 100))
+        if seed is None:
+            seed = edge_seed(int(self.config.get("seed", 0)), ("", ""), "path")
         with tempfile.TemporaryDirectory() as tmp:
             target = self.target
             if not _is_scenario(target):
