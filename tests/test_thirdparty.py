@@ -222,3 +222,19 @@ def test_a_third_party_env_through_the_cli_is_certified(tmp_path: Path) -> None:
     assert recorded.env_table is not None and recorded.env_table.id == "tinyenvs/Point-v0"
     assert recorded.env_table.map is not None and recorded.env_table.map.indices == (0, 1)
     assert load_spec(out / "spec.toml").env_table == recorded.env_table
+
+
+@pytest.mark.parametrize("name", ["pointmaze/pointmaze.toml", "antmaze/antmaze.toml"])
+def test_the_shipped_maze_specs_resolve_with_the_fast_path(name: str) -> None:
+    pytest.importorskip("gymnasium_robotics")
+    tgt = resolve(str(Path(__file__).resolve().parents[1] / "examples" / name))
+    assert not tgt.factory.replays  # envs.maze:set_xy restores (x, y)
+    assert any("100 of 100 reset states" in n for n in tgt.notes)
+    starts = np.array([[4.0, 0.0] if "ant" in name else [2.0, 1.0]])  # free cells
+    venv = tgt.factory.make(
+        1, task=None, starts=starts, target=np.zeros(2), seed=0, max_episode_steps=3
+    )
+    venv.reset()
+    assert np.allclose(tgt.factory.states(venv), starts, atol=1e-6)
+    venv.close()
+    tgt.factory.close()  # type: ignore[attr-defined]
