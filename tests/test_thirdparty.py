@@ -94,6 +94,14 @@ ERRORS = [
     ((HORIZON, f"{HORIZON}\nwat = 3"), ":10:1: [env].wat:", "unknown field 'wat'"),
     ((HORIZON, "horizon = 0"), ":9:1: [env].horizon:", "expected an integer from 1"),
     ((HORIZON, f"{HORIZON}\nmap = 'nomodule'"), ":10:1: [env].map:", "'package.module:function'"),
+    ((HORIZON, f"{HORIZON}\nworkers = true"), ":10:1: [env].workers:", "expected an integer"),
+    ((HORIZON, f"{HORIZON}\nkwargs = {{ a = nan }}"), ":10:1: [env].kwargs:", "kwargs.a is nan"),
+    (
+        (HORIZON, f"{HORIZON}\nbounds = {{ lo = [0, 0], hi = [1] }}"),
+        ":10:1: [env].bounds:",
+        "hi: expected 2 numbers (dim = 2)",
+    ),
+    (('modules = ["tests.tiny_env"]', "modules = ['a b']"), ":8:1: [env].modules:", "not a module"),
 ]
 
 
