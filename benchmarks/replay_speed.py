@@ -10,7 +10,9 @@ Run: ``python benchmarks/replay_speed.py [--quick]`` -> ``benchmarks/results/rep
 * ``step``: steps/s of ``n`` envs under random actions (PPO's rollouts: 32 envs);
 * ``edge_start``: steps/s of an edge past the source, whose every episode starts by replaying a
   40-step prefix (replay) or by restoring a state (``set_state``: the fast path), counting the
-  edge's own steps only -- what PPO gets.
+  edge's own steps only -- what PPO gets;
+* ``dirl_two_edges``: DiRL on START -> TOP -> CORNER (training, checks, final estimates and the
+  end-to-end evaluation), wall seconds and environment steps per second.
 
 The machine's load averages before and after are recorded: the machine is shared.
 """
@@ -143,6 +145,50 @@ def bench_edge_start(f: Any, n: int, steps: int, episode: int = 20) -> float:
     return round(rate, 1)
 
 
+LEARN_SPEC = """name = "corner"
+dim = 2
+initial = "START"
+formula = "achieve TOP; achieve CORNER"
+[regions.START]
+box = { lo = [-2.5, 0.5], hi = [-1.5, 1.5] }
+[regions.TOP]
+box = { lo = [1.5, 0.5], hi = [2.5, 1.5] }
+[regions.CORNER]
+box = { lo = [1.5, -1.5], hi = [2.5, -0.5] }
+"""
+
+
+def bench_learn(f: Any, timesteps: int) -> dict[str, Any]:
+    """DiRL on START -> TOP -> CORNER (the second edge starts past the source: a replayed
+    prefix or a restored state): wall seconds and environment steps per second, training and
+    evaluation together."""
+    from refine.learn import LearnConfig, learn
+    from spectrl.specfile import loads_spec
+
+    graph = loads_spec(LEARN_SPEC).compile()
+    cfg = LearnConfig(
+        edge_timesteps=timesteps,
+        eval_every=timesteps // 2,
+        n_check=32,
+        n_eval=32,
+        n_path_eval=32,
+        stop_at=None,
+        patience=None,
+        seed=0,
+    )
+    t = time.perf_counter()
+    res = learn(graph, f, "dirl", cfg)
+    seconds = time.perf_counter() - t
+    steps = sum(res.timesteps.values()) + res.eval_steps
+    return {
+        "seconds": round(seconds, 1),
+        "env_steps": int(steps),
+        "steps_per_s": round(steps / seconds, 1),
+        "edges": {f"{a}->{b}": ro.p_hat for (a, b), ro in res.rollouts.items()},
+        "end_to_end": res.end_to_end_p,
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke test)")
@@ -160,6 +206,7 @@ def main() -> None:
             "make_s (32 copies)": bench_make(f, 32),
             "step_steps_per_s (32 envs)": bench_step(f, 32, steps),
             "edge_start_steps_per_s (32 envs, 20-step episodes)": bench_edge_start(f, 32, steps),
+            "dirl_two_edges": bench_learn(f, 2048 if args.quick else 16384),
         }
         r["seconds"] = round(time.perf_counter() - t0, 1)
         f.close()

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
 
 from envs.edge import FactoryBase, Prefix
-from envs.gym_vec import GymReplayVecEnv, ResetPlan, StartRecord, StateFn, StateFnObserve
+from envs.gym_vec import GymReplayVecEnv, Memo, ResetPlan, StartRecord, StateFn, StateFnObserve
 from envs.pool import EnvPool, EnvRecipe, Observe, SetState
 from envs.types import FloatArray, Sampler, TaskFn
 from spectrl.errors import LearnError
@@ -58,7 +58,9 @@ class GymReplayFactory(FactoryBase):
       observation space), or ``None``.
     * ``set_state(env, state) -> observation``: restores a spec-space state in a just reset
       copy. With it, starts are restored (array rows or sampler draws) and no prefix is ever
-      replayed (``replays = False``).
+      replayed (``replays = False``). A setter with an ``observation`` parameter is also given
+      the policy features these envs recorded at that state (None for a state never visited):
+      a start pool's states come back with their velocities.
     * ``max_replays``: resets tried per start before an env starts after a failed prefix
       (``info["replay"]["ok"]`` False).
     * ``record_starts``: keep ``(last prefix edge or None, prefix ok, start state)`` of every
@@ -92,8 +94,9 @@ class GymReplayFactory(FactoryBase):
                 raise LearnError("give state_fn (a Box observation) or observe and features")
             observe = StateFnObserve(state_fn, state_dim)
         self.make_env = make_env
-        self.recipe = EnvRecipe(make_env, observe, set_state)
+        self.recipe = EnvRecipe(make_env, observe, set_state, _takes_observation(set_state))
         self.replays = set_state is None
+        self.memo = Memo() if set_state is not None else None
         self.workers = int(workers)
         self.max_replays = int(max_replays)
         self.starts_log: list[StartRecord] | None = [] if record_starts else None
@@ -150,7 +153,9 @@ class GymReplayFactory(FactoryBase):
                 assert sampler is not None
                 s = np.asarray(sampler(rng, 1), np.float64).reshape(-1)
             own = self._seed_of.get(s.tobytes())
-            return (None, own) if own is not None else (s, seed)
+            if own is not None:
+                return None, own
+            return (s, self.memo.get(s) if self.memo is not None else None), seed
 
         return plan
 
@@ -185,6 +190,7 @@ class GymReplayFactory(FactoryBase):
             bounds=self._bounds,
             seed=seed,
             record=self.starts_log,
+            memo=self.memo,
         )
 
     @staticmethod
@@ -207,3 +213,20 @@ class GymReplayFactory(FactoryBase):
         if self._pool is not None:
             self._pool.close()
             self._pool = None
+
+
+def _takes_observation(fn: object) -> bool:
+    """Whether a setter accepts ``observation=`` (a :class:`envs.observe.FunctionRef` is asked
+    for the function it names)."""
+    import inspect
+
+    target = fn.load() if hasattr(fn, "load") else fn
+    if target is None:
+        return False
+    try:
+        params = inspect.signature(target).parameters  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
+    return "observation" in params or any(
+        p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()
+    )

@@ -23,8 +23,28 @@ from spectrl.pathfollow import PathFollower
 StateFn = Callable[[Any], Any]
 #: ``(last edge of the replayed prefix or None, prefix ok, start state)``
 StartRecord = tuple[EdgeKey | None, bool, FloatArray]
-#: the spec-space start state of a reset (None: the environment's own reset) and its seed
-ResetPlan = tuple[FloatArray | None, int | None]
+#: the start of a reset (None: the environment's own reset; else the spec-space state to restore
+#: and the features recorded there) and its seed
+ResetPlan = tuple[tuple[FloatArray, FloatArray | None] | None, int | None]
+
+
+class Memo:
+    """The policy features last seen at each visited spec-space state (keyed by the state's
+    bytes), so that a restore can hand the setter more than the spec's coordinates (a maze
+    ball's velocity): the learners' start pools are states these envs reported."""
+
+    def __init__(self, most: int = 200_000) -> None:
+        self.most = int(most)
+        self.seen: dict[bytes, FloatArray] = {}
+
+    def add(self, states: FloatArray, features: FloatArray) -> None:
+        if len(self.seen) + len(states) > self.most:
+            self.seen.clear()
+        for s, f in zip(states, features, strict=True):
+            self.seen[s.tobytes()] = f.copy()
+
+    def get(self, state: FloatArray) -> FloatArray | None:
+        return self.seen.get(np.asarray(state, np.float64).tobytes())
 
 
 class StateFnObserve:
@@ -91,6 +111,7 @@ class GymReplayVecEnv(EdgeVecEnv):
         bounds: tuple[FloatArray, FloatArray] | None,
         seed: int | None,
         record: list[StartRecord] | None = None,
+        memo: Memo | None = None,
     ) -> None:
         n = int(num_envs)
         if n < 1:
@@ -102,6 +123,7 @@ class GymReplayVecEnv(EdgeVecEnv):
         self.plan = plan
         self.max_replays = int(max_replays)
         self.record = record
+        self.memo = memo
         self.obs_dim = int(np.prod(features.shape))
         self.targets: FloatArray = np.tile(self._point(target), (n, 1))
         self.raw: NDArray[np.float64] = np.zeros((n, self.obs_dim))
@@ -126,8 +148,12 @@ class GymReplayVecEnv(EdgeVecEnv):
         return arr
 
     def _set(self, idx: Sequence[int], features: FloatArray, states: FloatArray) -> None:
-        self.raw[idx] = features.reshape(len(idx), self.obs_dim)
-        self.states[idx] = states.reshape(len(idx), self.state_dim)
+        f = features.reshape(len(idx), self.obs_dim)
+        s = states.reshape(len(idx), self.state_dim)
+        self.raw[idx] = f
+        self.states[idx] = s
+        if self.memo is not None:
+            self.memo.add(s, f)
 
     def _obs(self, idx: Sequence[int] | NDArray[np.int64], targets: FloatArray) -> ObsArray:
         out: ObsArray = np.concatenate([self.raw[idx], targets], axis=1).astype(np.float32)

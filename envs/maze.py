@@ -1,9 +1,10 @@
 """Helpers for gymnasium-robotics' mazes (PointMaze, AntMaze) as spec environments.
 
-* :func:`set_xy` -- an ``[env].set_state``: put the agent at a spec-space ``(x, y)``, at rest
-  (its other joints at their initial pose), through MuJoCo's ``set_state(qpos, qvel)`` on the
-  unwrapped agent env, and return the observation there. With it, edges start from restored
-  states instead of replaying the path policy (the fast path).
+* :func:`set_xy` -- an ``[env].set_state``: put the agent at a spec-space ``(x, y)`` (its other
+  joints at their initial pose) through MuJoCo's ``set_state(qpos, qvel)`` on the unwrapped
+  agent env, and return the observation there; a PointMaze ball gets back the velocity it had
+  when the state was visited, an ant starts at rest. With it, edges start from restored states
+  instead of replaying the path policy (the fast path).
 * :func:`xy` -- an ``[env].map`` function for AntMaze, whose ``observation`` part lacks the
   position: ``(x, y)`` is ``achieved_goal``; the policy then sees the whole observation.
 * :func:`walls` / :func:`cell_box` -- the maze's wall cells and a free cell as ``(x, y)`` boxes,
@@ -30,12 +31,17 @@ def _agent(env: Any) -> Any:
     raise TypeError(f"{type(u).__name__} is not a gymnasium-robotics maze (no point_env/ant_env)")
 
 
-def set_xy(env: Any, state: FloatArray) -> Any:
-    """Restore the agent of a (just reset) maze env to ``state = (x, y)`` at rest."""
+def set_xy(env: Any, state: FloatArray, observation: FloatArray | None = None) -> Any:
+    """Restore the agent of a (just reset) maze env to ``state = (x, y)``, at rest -- or, for
+    PointMaze read through ``observation`` (features ``(x, y, vx, vy)``, recorded when the state
+    was visited), with the velocity it had there."""
     u, sim = _agent(env)
     qpos = np.array(sim.data.qpos, dtype=np.float64)
     qpos[:2] = np.asarray(state, np.float64)[:2]
-    sim.set_state(qpos, np.zeros_like(sim.data.qvel))
+    qvel = np.zeros_like(sim.data.qvel)
+    if observation is not None and hasattr(u, "point_env") and len(observation) == 4:
+        qvel[:2] = np.asarray(observation, np.float64)[2:4]
+    sim.set_state(qpos, qvel)
     obs = sim._get_obs()
     return u._get_obs(obs[0] if isinstance(obs, tuple) else obs)
 

@@ -42,8 +42,8 @@ class FunctionRef:
             raise TypeError(f"{self.path} is not callable")
         return obj
 
-    def __call__(self, *args: Any) -> Any:
-        return self.load()(*args)
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.load()(*args, **kwargs)
 
 
 @dataclass(frozen=True)

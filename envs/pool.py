@@ -34,8 +34,12 @@ from envs.types import BoolArray, FloatArray
 
 #: one observation -> (policy features ``(obs_dim,)``, spec-space state ``(state_dim,)``)
 Observe = Callable[[Any], tuple[FloatArray, FloatArray]]
-#: ``set_state(env, state) -> observation``: put a (just reset) copy into the spec-space state
-SetState = Callable[[Any, FloatArray], Any]
+#: ``set_state(env, state[, observation=features]) -> observation``: put a (just reset) copy into
+#: the spec-space state; a setter with an ``observation`` parameter also gets the policy features
+#: recorded when the state was visited (e.g. a maze ball's velocity), or None
+SetState = Callable[..., Any]
+#: a start to restore: the spec-space state and the features recorded there (or None)
+Restore = tuple[FloatArray, FloatArray | None]
 #: per copy of a batch: features, states, terminated, truncated, step infos
 Batch = tuple[FloatArray, FloatArray, BoolArray, BoolArray, list[dict[str, Any]]]
 
@@ -48,6 +52,8 @@ class EnvRecipe:
     make_env: Callable[[], gym.Env[Any, Any]]
     observe: Observe
     set_state: SetState | None = None
+    #: whether ``set_state`` takes ``observation=``
+    setter_observes: bool = False
 
 
 class Copies:
@@ -69,16 +75,21 @@ class Copies:
         return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
 
     def reset(
-        self, items: Sequence[tuple[int, int | None, FloatArray | None]]
+        self, items: Sequence[tuple[int, int | None, Restore | None]]
     ) -> tuple[FloatArray, FloatArray]:
-        """Reset each ``(copy, seed, state)``; with a state, then restore it (``set_state``)."""
+        """Reset each ``(copy, seed, start)``; with a start, then restore it (``set_state``)."""
         obs = []
-        for i, seed, state in items:
+        r = self.recipe
+        for i, seed, start in items:
             o, _ = self.envs[i].reset(seed=seed)
-            if state is not None:
-                if self.recipe.set_state is None:
+            if start is not None:
+                if r.set_state is None:
                     raise EnvError("this environment has no state setter; it cannot restore")
-                o = self.recipe.set_state(self.envs[i], np.asarray(state, np.float64))
+                state = np.asarray(start[0], np.float64)
+                if r.setter_observes:
+                    o = r.set_state(self.envs[i], state, observation=start[1])
+                else:
+                    o = r.set_state(self.envs[i], state)
             obs.append(o)
         return self._read(obs)
 
@@ -251,7 +262,7 @@ class EnvPool:
         self,
         slots: Sequence[int],
         seeds: Sequence[int | None],
-        states: Sequence[FloatArray | None] | None = None,
+        states: Sequence[Restore | None] | None = None,
     ) -> tuple[FloatArray, FloatArray]:
         """Reset ``slots`` (with ``seeds``); where ``states[i]`` is given, restore it."""
         st = list(states) if states is not None else [None] * len(slots)
