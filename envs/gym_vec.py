@@ -33,18 +33,21 @@ class Memo:
     bytes), so that a restore can hand the setter more than the spec's coordinates (a maze
     ball's velocity): the learners' start pools are states these envs reported."""
 
-    def __init__(self, most: int = 200_000) -> None:
+    def __init__(self, most: int = 250_000) -> None:
         self.most = int(most)
         self.seen: dict[bytes, FloatArray] = {}
+        self.older: dict[bytes, FloatArray] = {}  # the generation before: the last `most` stay
 
     def add(self, states: FloatArray, features: FloatArray) -> None:
-        if len(self.seen) + len(states) > self.most:
-            self.seen.clear()
+        if len(self.seen) >= self.most:
+            self.older, self.seen = self.seen, {}
         for s, f in zip(states, features, strict=True):
             self.seen[s.tobytes()] = f.copy()
 
     def get(self, state: FloatArray) -> FloatArray | None:
-        return self.seen.get(np.asarray(state, np.float64).tobytes())
+        key = np.asarray(state, np.float64).tobytes()
+        found = self.seen.get(key)
+        return found if found is not None else self.older.get(key)
 
 
 class StateFnObserve:

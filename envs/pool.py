@@ -105,7 +105,8 @@ class Copies:
         return f, s, np.array(term, dtype=bool), np.array(trunc, dtype=bool), infos
 
     def call(self, i: int, name: str, args: tuple[Any, ...], kwargs: dict[str, Any]) -> Any:
-        attr = getattr(self.envs[i], name)
+        # Gymnasium 1.x wrappers forward no attributes; get_wrapper_attr searches the stack
+        attr = self.envs[i].get_wrapper_attr(name)
         return attr(*args, **kwargs) if callable(attr) else attr
 
     def close(self) -> None:

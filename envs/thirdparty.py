@@ -98,9 +98,13 @@ def check_setter(table: EnvTable, factory: GymReplayFactory) -> None:
         if not np.allclose(back, state, atol=1e-6, rtol=1e-6):
             raise table.error(
                 "set_state",
-                f"restoring the state {state.tolist()} gave {back.tolist()}; set_state(env, "
+                f"restoring the state {_short(state)} gave {_short(back)}; set_state(env, "
                 "state) must put env in that state and return its observation",
             )
+
+
+def _short(x: FloatArray) -> list[float]:
+    return [round(float(v), 4) for v in x]
 
 
 def make_env(table: EnvTable) -> tuple[MakeEnv, gym.Env[Any, Any]]:

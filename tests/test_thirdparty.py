@@ -193,6 +193,36 @@ def test_restore_fast_path_and_function_maps(tmp_path: Path) -> None:
     g.close()
 
 
+def test_a_setter_that_observes_gets_the_features_recorded_at_the_state() -> None:
+    spec = loads_spec(
+        SPEC.replace(HORIZON, f'{HORIZON}\nset_state = "tests.tiny_env:set_state_observed"')
+    )
+    assert spec.env_table is not None
+    f, _ = factory_for(spec, spec.env_table)
+    assert f.recipe.setter_observes
+    v = f.make(
+        2, task=None, starts=f.initial_states, target=np.zeros(2), seed=0, max_episode_steps=9
+    )
+    v.reset()
+    v.step(np.array([[1.0, 0.5], [-0.5, 1.0]]))
+    seen, feats = f.states(v).copy(), v.raw.copy()  # type: ignore[attr-defined]
+    v.close()
+    w = f.make(
+        3,
+        task=None,
+        starts=np.vstack([seen, [[0.3, 0.3]]]),
+        target=np.zeros(2),
+        seed=1,
+        max_episode_steps=9,
+    )
+    w.reset()
+    given = w.get_attr("given")
+    assert np.array_equal(given[0], feats[0]) and np.array_equal(given[1], feats[1])
+    assert given[2] is None  # never visited: the setter gets the coordinates only
+    w.close()
+    f.close()
+
+
 def test_worker_processes_step_like_this_process() -> None:
     def make(workers: int) -> GymReplayFactory:
         return GymReplayFactory(

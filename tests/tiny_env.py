@@ -53,6 +53,14 @@ def set_state(env: gym.Env[Any, Any], state: NDArray[np.float64]) -> Any:
     return u._obs()
 
 
+def set_state_observed(
+    env: gym.Env[Any, Any], state: NDArray[np.float64], observation: Any = None
+) -> Any:
+    """A setter that also takes the features recorded at the state (kept for the test)."""
+    env.unwrapped.given = observation  # type: ignore[attr-defined]
+    return set_state(env, state)
+
+
 def bad_set_state(env: gym.Env[Any, Any], state: NDArray[np.float64]) -> Any:
     """A setter that does not restore."""
     return env.unwrapped._obs()  # type: ignore[attr-defined]
