@@ -81,7 +81,16 @@ def resolve(target: str, seed: int = 0) -> Target:
         env, name = target, target.replace("/", "_")
     # runs out of the source start in the spec's initial region, whatever the env's default
     initial = spec.regions[spec.initial] if spec.initial else None
-    return Target(name, spec, spec.compile(), edge_env_factory(env, initial=initial, **extra))
+    try:
+        factory = edge_env_factory(env, initial=initial, **extra)
+    except AutoSpecError as e:
+        if not path.suffix == ".toml" and not path.exists():
+            raise
+        raise AutoSpecError(
+            f"{path}: env {env!r} does not fit this spec ({e}); a spec on a shipped "
+            "scenario's env keeps that scenario's dim and coords"
+        ) from None
+    return Target(name, spec, spec.compile(), factory)
 
 
 @dataclass

@@ -420,3 +420,18 @@ def test_evaluations_do_not_depend_on_what_ran_before(tmp_path: Path) -> None:
         with s2.active():
             torch.rand(5)
     assert mixed == alone
+
+
+def test_a_spec_of_the_wrong_dimension_for_its_env_is_refused_and_leaves_no_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = (ROOT / "envs" / "specs" / "reach9.toml").read_text(encoding="utf-8")
+    text = text.replace("dim = 2", "dim = 3").replace('["x", "y"]', '["x", "y", "z"]')
+    text = text.replace("], hi = [", ", 0], hi = [").replace("] }", ", 1] }")
+    spec = tmp_path / "bad.toml"
+    spec.write_text(text, encoding="utf-8")
+    out = tmp_path / "run"
+    assert main(["run", str(spec), "--out", str(out), "--quiet", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}: env 'autospec/ReachRefine9-v0' does not fit this spec" in err
+    assert "dimension 3" in err and not out.exists()
