@@ -82,7 +82,7 @@ def resolve(target: str, seed: int = 0) -> Target:
     # runs out of the source start in the spec's initial region, whatever the env's default
     initial = spec.regions[spec.initial] if spec.initial else None
     try:
-        factory = edge_env_factory(env, initial=initial, **extra)
+        shipped = edge_env_factory(env, initial=initial, **extra)
     except AutoSpecError as e:
         if not path.suffix == ".toml" and not path.exists():
             raise
@@ -90,7 +90,7 @@ def resolve(target: str, seed: int = 0) -> Target:
             f"{path}: env {env!r} does not fit this spec ({e}); a spec on a shipped "
             "scenario's env keeps that scenario's dim and coords"
         ) from None
-    return Target(name, spec, spec.compile(), factory)
+    return Target(name, spec, spec.compile(), shipped)
 
 
 @dataclass
