@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -306,3 +308,16 @@ def test_an_edge_short_of_stop_at_is_retrained_and_the_best_attempt_kept(
     assert len(seeds) == 3  # each attempt trains from its own seed
     with pytest.raises(LearnError, match="restarts"):
         LearnConfig(restarts=-1)
+
+
+def test_learning_leaves_nothing_in_the_temp_directory(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    g, f = nine
+    learn(g, f, "dirl", tiny_config(), seed=0)
+    assert not list(tmp_path.glob("SB3-*"))  # SB3's default logger makes one per learn()

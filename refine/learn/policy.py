@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from stable_baselines3 import PPO
 
 from envs.types import FloatArray
-from refine.learn.ppo import ObsScaler, PPOConfig, set_threads
+from refine.learn.ppo import ObsScaler, PPOConfig, set_threads, silenced
 from spectrl.atomic import atomic_path, atomic_write_text
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
@@ -73,7 +73,7 @@ class EdgePolicy:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         set_threads(state["config"].torch_threads)
-        state = dict(state, model=PPO.load(io.BytesIO(state["model"]), device="cpu"))
+        state = dict(state, model=silenced(PPO.load(io.BytesIO(state["model"]), device="cpu")))
         self.__dict__.update(state)
 
 
@@ -146,7 +146,7 @@ def load_policies(directory: str | os.PathLike[str]) -> dict[EdgeKey, EdgePolicy
                 raise ValueError(f"its file {e['file']!r} is not {edge}'s ({policy_file(edge)!r})")
             config = PPOConfig.from_json(e["config"])
             set_threads(config.torch_threads)
-            model = PPO.load(d / str(e["file"]), device="cpu")
+            model = silenced(PPO.load(d / str(e["file"]), device="cpu"))
             out[edge] = EdgePolicy(
                 edge,
                 model,

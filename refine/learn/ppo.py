@@ -11,6 +11,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 from stable_baselines3 import PPO
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from spectrl.errors import LearnError
@@ -131,7 +132,7 @@ def set_threads(n: int) -> None:
 
 def make_ppo(venv: VecEnv, config: PPOConfig, seed: int) -> PPO:
     set_threads(config.torch_threads)
-    return PPO(
+    model = PPO(
         "MlpPolicy",
         venv,
         learning_rate=config.learning_rate,
@@ -147,6 +148,14 @@ def make_ppo(venv: VecEnv, config: PPOConfig, seed: int) -> PPO:
         device="cpu",
         verbose=0,
     )
+    return silenced(model)
+
+
+def silenced(model: PPO) -> PPO:
+    """``model`` with a logger that writes nothing: without a logger of its own, every
+    ``learn()`` call makes an empty ``/tmp/SB3-<time>`` directory."""
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 class ObsScaler:
