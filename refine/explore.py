@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from gymnasium import spaces
-from scipy.spatial import cKDTree
 
 from envs.edge import EdgeEnvFactory, replays
 from envs.types import FloatArray
@@ -53,16 +52,33 @@ class ExploreConfig:
 
 @dataclass(frozen=True)
 class Sight:
-    """Explored space: the points within ``radius`` (half an archive cell) of a fine cell
-    some explored state lies in. A point deep inside a wall thicker than ``2 * radius`` is
-    never explored, so a straight line through such a wall is never explored either."""
+    """Explored space: the fine cells some explored safe state lies in, with the holes that
+    sparse exploration leaves closed (a cell most of whose neighbours are explored counts as
+    explored). A wall a few fine cells thick is never explored, and closing a hole widens the
+    space by at most one fine cell at a wall's corner, so a straight line that is explored
+    throughout runs through free space."""
 
-    tree: cKDTree
-    radius: float
+    seen: frozenset[Cell]
+    lo: FloatArray
+    fine: FloatArray
+
+    @property
+    def step(self) -> float:
+        return 0.5 * float(np.min(self.fine))
 
     def explored(self, X: FloatArray) -> bool:
-        d, _ = self.tree.query(X, distance_upper_bound=self.radius)
-        return bool(np.all(np.isfinite(d)))
+        idx = np.floor((np.asarray(X, np.float64) - self.lo) / self.fine).astype(np.int64)
+        return all(self._cell(tuple(r)) for r in idx.tolist())
+
+    def _cell(self, c: Cell) -> bool:
+        if c in self.seen:
+            return True
+        near = [tuple(x + d for x, d in zip(c, o, strict=True)) for o in _offsets(len(c))]
+        return 2 * sum(n in self.seen for n in near) > len(near)
+
+
+def _offsets(dim: int) -> list[tuple[int, ...]]:
+    return [o for o in itertools.product((-1, 0, 1), repeat=dim) if any(o)]
 
 
 @dataclass
@@ -90,8 +106,7 @@ class Archive:
         self.seen.update(tuple(r) for r in idx.tolist())
 
     def sight(self) -> Sight:
-        centres = (np.array(sorted(self.seen), np.float64) + 0.5) * self.fine + self.lo
-        return Sight(cKDTree(centres), 0.5 * float(np.min(self.size)))
+        return Sight(frozenset(self.seen), self.lo, self.fine)
 
     def cell(self, x: FloatArray) -> Cell:
         return tuple(int(v) for v in np.floor((x - self.lo) / self.size))
@@ -296,32 +311,43 @@ def shortcut(route: Route, task: EdgeTask) -> FloatArray:
     return out
 
 
-def _sees(sight: Sight, a: FloatArray, b: FloatArray, half: FloatArray) -> bool:
-    """Whether ``b`` is in straight sight, over explored space, from ``a`` and from every corner
-    of the box ``a ± half`` (a hop's runs start anywhere in the previous waypoint's box)."""
-    step = sight.radius / 2.0
+def _sources(a: FloatArray, half: FloatArray) -> FloatArray:
+    """``a`` and the corners of the box ``a ± half`` (a hop's runs start anywhere in it)."""
     dim = len(a)
     corners = np.array(list(itertools.product((-1.0, 1.0), repeat=dim))) * half
-    for o in np.vstack([np.zeros((1, dim)), corners]):
-        src = a + o
+    out: FloatArray = np.vstack([a[None, :], a + corners])
+    return out
+
+
+def _seen_by(sight: Sight, sources: FloatArray, b: FloatArray) -> int:
+    """How many of ``sources`` see ``b`` in a straight line over explored space."""
+    step = sight.step
+    count = 0
+    for src in sources:
         n = int(np.ceil(np.linalg.norm(b - src) / step)) + 1
-        if not sight.explored(src + np.linspace(0.0, 1.0, n)[:, None] * (b - src)):
-            return False
-    return True
+        count += sight.explored(src + np.linspace(0.0, 1.0, n)[:, None] * (b - src))
+    return count
 
 
-def place_waypoints(route: Route, path: FloatArray, max_hop: int, half: FloatArray) -> FloatArray:
+def place_waypoints(
+    route: Route,
+    path: FloatArray,
+    max_hop: int,
+    half: FloatArray,
+    starts: FloatArray | None = None,
+) -> FloatArray:
     """Waypoints along ``path`` (a shortcut route of cell representatives). From each waypoint
     the next one is the farthest later path point, at most ``max_hop`` points on, that the
-    whole box around it sees over explored space (:func:`_sees`): a policy heading straight
-    for the next waypoint is then not stopped by a wall it cannot see. Where no point is seen
-    from the whole box, the farthest one seen from its centre; a waypoint always lies outside
-    the previous one's box, so no hop is empty. The path's last point (in the target) is not a
-    waypoint. ``(k, dim)``, possibly empty."""
+    whole box around it sees over explored space: a policy heading straight for the next
+    waypoint is then not stopped by a wall it cannot see. The first hop starts from the edge's
+    own start states (``starts``, default the route's first point), not from one point; where
+    no point is seen from all sources, the farthest one seen from the most. A waypoint always
+    lies outside the previous one's box, so no hop is empty. The path's last point (in the
+    target) is not a waypoint. ``(k, dim)``, possibly empty."""
     out: list[FloatArray] = []
     i, m = 0, len(path) - 1
-    box = np.zeros_like(half)  # the route's first point is one start state, not a box
     sight = route.archive.sight()
+    sources = path[:1] if starts is None or len(starts) == 0 else _spread(starts, 32)
     while True:
         ahead = [
             k
@@ -330,15 +356,32 @@ def place_waypoints(route: Route, path: FloatArray, max_hop: int, half: FloatArr
         ]
         if not ahead:
             break
-        j = next((k for k in reversed(ahead) if _sees(sight, path[i], path[k], box)), None)
-        if j is None:
-            zero = np.zeros_like(half)
-            j = next((k for k in reversed(ahead) if _sees(sight, path[i], path[k], zero)), ahead[0])
+        seen = [_seen_by(sight, sources, path[k]) for k in ahead]
+        most = max(seen)
+        j = next(k for k, c in zip(reversed(ahead), reversed(seen), strict=True) if c == most)
+        if most == 0:
+            j = ahead[0]
         if j >= m:
             break
         out.append(path[j])
-        i, box = j, half
+        # runs of the next hop start in the free part of the waypoint's box only
+        i, sources = j, np.array([p for p in _sources(path[j], half) if sight.explored(p[None])])
     return np.array(out, dtype=np.float64).reshape(len(out), path.shape[1])
+
+
+def _spread(X: FloatArray, n: int) -> FloatArray:
+    """At most ``n`` of the points ``X``, spread out (farthest-point order from the first)."""
+    X = np.unique(np.asarray(X, np.float64), axis=0)
+    if len(X) <= n:
+        return X
+    pick = [0]
+    d = np.linalg.norm(X - X[0], axis=1)
+    while len(pick) < n:
+        k = int(np.argmax(d))
+        pick.append(k)
+        d = np.minimum(d, np.linalg.norm(X - X[k], axis=1))
+    out: FloatArray = X[pick]
+    return out
 
 
 def explore_refine(
@@ -366,7 +409,8 @@ def explore_refine(
         )
     path = shortcut(route, task)
     half = route.archive.size * config.width
-    wps = place_waypoints(route, path, config.max_hop, half)
+    starts = np.array([np.asarray(z, np.float64)[0] for z in trajectories])
+    wps = place_waypoints(route, path, config.max_hop, half, starts)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     details = {
         "exploration_steps": route.steps,

@@ -8,7 +8,14 @@ import numpy as np
 from envs.adapters import edge_env_factory
 from envs.gym_replay import GymReplayFactory
 from envs.scenarios import spec_for
-from refine.explore import ExploreConfig, explore, explore_refine, place_waypoints, shortcut
+from refine.explore import (
+    ExploreConfig,
+    _seen_by,
+    explore,
+    explore_refine,
+    place_waypoints,
+    shortcut,
+)
 from refine.learn import EdgeTask
 from refine.procedures import Candidate, CannotRefine
 from verify import decide_subset
@@ -35,9 +42,12 @@ def test_exploration_finds_a_route_through_the_staircase() -> None:
     assert task.safe.contains(route.states[:-1]).all()
     path = shortcut(route, task)
     assert len(path) <= len(route.states) and task.target.contains(path[-1:])[0]
-    wps = place_waypoints(route, path, SMALL.max_hop, route.archive.size * SMALL.width)
+    starts = np.array([z[0] for z in trajs])
+    wps = place_waypoints(route, path, SMALL.max_hop, route.archive.size * SMALL.width, starts)
     # the staircase turns at every door: a straight line cannot go from START to GOAL
     assert len(wps) >= 2
+    # the first hop starts anywhere in START: every start state sees the first waypoint
+    assert _seen_by(route.archive.sight(), starts, wps[0]) == len(starts)
     again = explore(f, task, trajs, SMALL, seed=0)
     assert again is not None and np.array_equal(again.states, route.states)  # seeded
 
