@@ -1,0 +1,105 @@
+"""RouteRefine on its own: explore one blocking edge of hundred, place the waypoints, learn the
+chain of hops with DiRL, report every hop's estimate and the chain's end-to-end success.
+
+Run: ``python benchmarks/route_chain.py [--seed S] [--edge M1,M3] [--room 5,1]``. The edge's
+start states are drawn uniformly from one room of its source (``--room``), as if the edge into
+the source had arrived there. Results: ``benchmarks/results/route_chain.json`` (one row per
+run, with the load average: the machine is shared).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def run(edge: tuple[str, str], room: tuple[int, int], seed: int, timesteps: int) -> dict[str, Any]:
+    import envs
+    from envs.scenarios import spec_for
+    from refine.explore import ExploreConfig, explore, place_waypoints, shortcut
+    from refine.learn import LearnConfig, learn
+    from refine.learn.task import EdgeTask
+    from refine.procedures import Candidate, route_refine
+    from spectrl.graph import AbstractGraph
+    from spectrl.regions import Region
+
+    g = spec_for("hundred").compile()
+    lo, hi = np.array(room) * 10.0 + 1.0, np.array(room) * 10.0 + 7.0
+    src = Region.box([Fraction(int(v)) for v in lo], [Fraction(int(v)) for v in hi])
+    f = envs.edge_env_factory("hundred", initial=src)
+    task = EdgeTask.from_graph(g, edge, f.bounds, shaping="region")
+    rng = np.random.default_rng(seed)
+    starts = rng.uniform(lo, hi, size=(50, 2))
+    cfg = ExploreConfig()
+    t0 = time.perf_counter()
+    route = explore(f, task, [s[None] for s in starts], cfg, seed)
+    assert route is not None, "exploration found no route"
+    path = shortcut(route, task)
+    half = route.archive.size * cfg.width
+    wps = place_waypoints(route, path, cfg.max_hop, half, starts)
+    cand = route_refine(g, edge, wps, half)
+    assert isinstance(cand, Candidate)
+    explore_s = time.perf_counter() - t0
+    chain = [e for e in cand.route]
+    sub = AbstractGraph(
+        2,
+        {v: (src if v == edge[0] else cand.graph.vertices[v]) for e in chain for v in e},
+        {e: cand.graph.edges[e] for e in chain},
+        edge[0],
+        frozenset({edge[1]}),
+    )
+    conf = LearnConfig(edge_timesteps=timesteps, n_eval=300, n_path_eval=300, seed=seed)
+    t1 = time.perf_counter()
+    res = learn(sub, f, "dirl", conf)
+    return {
+        "edge": list(edge),
+        "room": list(room),
+        "seed": seed,
+        "timesteps_per_edge": timesteps,
+        "exploration_steps": route.steps,
+        "waypoints": np.round(wps, 2).tolist(),
+        "hops": [
+            [a, b, None if (a, b) not in res.rollouts else round(res.rollouts[(a, b)].p_hat, 3)]
+            for a, b in chain
+        ],
+        "hop_timesteps": [res.timesteps.get(e, 0) for e in chain],
+        "product": round(res.product, 3),
+        "end_to_end": None if res.end_to_end is None else round(res.end_to_end.p_hat, 3),
+        "explore_seconds": round(explore_s, 1),
+        "learn_seconds": round(time.perf_counter() - t1, 1),
+        "load_average": [round(v, 2) for v in os.getloadavg()],
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--edge", default="M1,M3")
+    ap.add_argument("--room", default="5,1")
+    ap.add_argument("--timesteps", type=int, default=80_000)
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/route_chain.json")
+    a = ap.parse_args()
+    u, v = a.edge.split(",")
+    i, j = (int(x) for x in a.room.split(","))
+    row = run((u, v), (i, j), a.seed, a.timesteps)
+    print(json.dumps(row), flush=True)
+    doc = json.loads(a.out.read_text()) if a.out.exists() else {"rows": []}
+    doc["rows"].append(row)
+    from spectrl.atomic import atomic_write_text
+
+    atomic_write_text(a.out, json.dumps(doc, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
