@@ -17,6 +17,9 @@ measured end-to-end success, each with its 95% interval, the accepted procedures
 timesteps, wall-clock seconds and the load average. A run whose graph has no path with
 positive estimates reports "not measured" instead of 0.000 [0.000, 1.000].
 
+``--collect`` adds the runs that were stopped before they finished, from their last
+checkpoint (rows with ``"finished": false``).
+
 Results: ``benchmarks/results/experiments_<name>.json`` (rows are added as runs finish, so a
 long sweep can be interrupted and continued with the same command) and a PNG per experiment.
 """
@@ -162,6 +165,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--baseline", action="store_true", help="the learner alone, no refinement")
     ap.add_argument("--quick", action="store_true", help="tiny budgets (tests)")
     ap.add_argument("--only", nargs="*", default=None, help="only these targets (nine, dirl)")
+    ap.add_argument(
+        "--collect",
+        action="store_true",
+        help="add the runs that did not finish (killed at a time limit) from their checkpoints",
+    )
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--runs", type=Path, default=Path("runs/experiments"))
     args = ap.parse_args(argv)
@@ -181,6 +189,13 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or RESULTS / f"experiments_{name}.json"
     doc = json.loads(out.read_text()) if out.exists() and not args.quick else {"rows": []}
     done = {json.dumps([r["target"], r["config"]], sort_keys=True) for r in doc["rows"]}
+    if args.collect:
+        known = {r["run_dir"] for r in doc["rows"]}
+        for d in sorted((args.runs / name).glob("*/summary.json")):
+            if str(d.parent) not in known:
+                doc["rows"].append(collect(d.parent))
+        atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
+        return 0
     for target, over, tag in plan(args):
         if args.only and not any(o in target for o in args.only):
             continue
@@ -233,6 +248,33 @@ def _fmt(e: dict[str, Any]) -> str:
     return f"{e['end_to_end']:.3f}" if e.get("measured") else "not measured"
 
 
+def collect(run_dir: Path) -> dict[str, Any]:
+    """The row of a run that did not finish (stopped at a time limit), from its last
+    checkpoint's summary.json: the estimates after the last accepted step."""
+    summary = json.loads((run_dir / "summary.json").read_text())
+    options = json.loads((run_dir / "run.json").read_text())
+
+    def est(part: dict[str, Any]) -> dict[str, Any]:
+        if part.get("best_path") is None:
+            return {"measured": False, "note": "not measured: no path with positive estimates"}
+        keys = ("best_path", "product", "product_ci", "end_to_end", "end_to_end_ci")
+        return {"measured": True, **{k: part[k] for k in keys}}
+
+    steps = [h["label"].split(": ", 1)[1] for h in summary["history"][1:]]
+    return {
+        "target": options["target"],
+        "config": summary["options"],
+        "finished": False,
+        "initial": est(summary["initial"]),
+        "final": est(summary["final"]),
+        "accepted": steps,
+        "timesteps": summary["timesteps_trained"],
+        "seconds": summary["seconds"],
+        "edges_after": summary["final"]["edges"],
+        "run_dir": str(run_dir),
+    }
+
+
 def table() -> str:
     lines = [
         "| experiment | run | end-to-end before → after | product after | accepted | s |",
@@ -243,6 +285,10 @@ def table() -> str:
         for r in doc["rows"]:
             a, b = r["initial"], r["final"]
             run = f"{Path(r['target']).stem} seed {r['config']['seed']}"
+            if r["config"].get("layout", -1) >= 0:
+                run += f" layout {r['config']['layout']}"
+            if r.get("finished") is False:
+                run += f" (stopped after {len(r['accepted'])} steps)"
             lines.append(
                 f"| {doc['experiment']} | {run} | {_fmt(a)} → {_fmt(b)} | "
                 f"{b.get('product', '-')} | {', '.join(r['accepted']) or '-'} | "
