@@ -32,6 +32,7 @@ sys.path.insert(0, str(ROOT))  # run from a checkout
 
 SPEC = ROOT / "examples" / "pointmaze" / "pointmaze.toml"
 EXAMPLE = ROOT / "examples" / "pointmaze"
+TRIED = ("edge", "procedure", "verified", "accepted", "success_before", "success_after", "seconds")
 KEEP = ("certified.json", "summary.json", "refinement.log", "spec.toml", "success.png")
 
 
@@ -61,10 +62,12 @@ def picture(run: Path, rollouts: Any, out: Path) -> None:
     assert chain.env is not None and chain.spec is not None
     maze = chain.env.make_kwargs()["maze_map"]
     lo, hi = (np.array([float(x) for x in b]) for b in chain.env.bounds or ((-3, -2), (3, 2)))
+    n = len(chain.steps)
+    steps = f"{n} verified refinement{'' if n == 1 else 's'}"
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for ax, g, title in (
         (axes[0], chain.graphs[0], "coarse specification"),
-        (axes[1], chain.final, f"after {len(chain.steps)} verified refinements, with 40 rollouts"),
+        (axes[1], chain.final, f"after {steps}, with 40 rollouts of the path policy"),
     ):
         for (x0, y0), (x1, y1) in walls(maze):
             ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.35", zorder=1))
@@ -124,7 +127,7 @@ def main() -> None:
     print(output, flush=True)
     if code != 0:
         raise SystemExit(f"the run failed with exit code {code}")
-    vcode, verify, _ = run_cli(["--verify", str(run / "certified.json")])
+    vcode, verify, _ = run_cli(["--verify", str(args.out / "certified.json")])
     print(verify)
     summary = json.loads((run / "summary.json").read_text())
     policy = refine.load_policy(run)
@@ -143,8 +146,10 @@ def main() -> None:
             k: summary["final"][k] for k in ("end_to_end", "end_to_end_ci", "product", "best_path")
         },
         "accepted": [a["procedure"] for a in summary["refinements_tried"] if a.get("accepted")],
-        "tried": len(summary["refinements_tried"]),
-        "timesteps": sum(h["timesteps"] for h in summary["history"]),
+        "tried": [{k: a[k] for k in TRIED} for a in summary["refinements_tried"]],
+        # every PPO timestep the run trained, the candidates it did not accept included
+        "timesteps_trained": summary["timesteps_trained"],
+        "stop_reason": summary["stop_reason"],
         "verify": {"exit_code": vcode, "line": verify},
         "api_rollout_run_seed": {"n": again.n, "p_hat": again.p_hat, "ci": list(again.ci)},
         "api_rollout_fresh_seeds": {"n": fresh.n, "p_hat": fresh.p_hat, "ci": list(fresh.ci)},
