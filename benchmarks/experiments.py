@@ -194,6 +194,7 @@ def main(argv: list[str] | None = None) -> int:
         for d in sorted((args.runs / name).glob("*/summary.json")):
             if str(d.parent) not in known:
                 doc["rows"].append(collect(d.parent))
+        doc.update(experiment=name, machine=platform.platform(), cpus=os.cpu_count())
         atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
         return 0
     for target, over, tag in plan(args):
@@ -289,10 +290,10 @@ def table() -> str:
                 run += f" layout {r['config']['layout']}"
             if r.get("finished") is False:
                 run += f" (stopped after {len(r['accepted'])} steps)"
+            product = f"{b['product']:.3f}" if b.get("measured") else "-"
             lines.append(
-                f"| {doc['experiment']} | {run} | {_fmt(a)} → {_fmt(b)} | "
-                f"{b.get('product', '-')} | {', '.join(r['accepted']) or '-'} | "
-                f"{r['seconds']:.0f} |"
+                f"| {doc['experiment']} | {run} | {_fmt(a)} → {_fmt(b)} | {product} | "
+                f"{', '.join(r['accepted']) or '-'} | {r['seconds']:.0f} |"
             )
     return "\n".join(lines)
 
