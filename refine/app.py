@@ -60,7 +60,8 @@ def resolve(target: str, seed: int = 0) -> Target:
     from envs.thirdparty import is_shipped, third_party
 
     path = Path(target)
-    if target.endswith(".toml") or path.exists():
+    from_file = target.endswith(".toml") or path.exists()
+    if from_file:
         spec = load_spec(path)
         if spec.env is None:
             raise AutoSpecError(
@@ -84,7 +85,7 @@ def resolve(target: str, seed: int = 0) -> Target:
     try:
         shipped = edge_env_factory(env, initial=initial, **extra)
     except AutoSpecError as e:
-        if not path.suffix == ".toml" and not path.exists():
+        if not from_file:
             raise
         raise AutoSpecError(
             f"{path}: env {env!r} does not fit this spec ({e}); a spec on a shipped "

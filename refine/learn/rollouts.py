@@ -9,10 +9,12 @@ trajectories end at the reach index, the exit index or ``H``, whichever comes fi
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
+from stable_baselines3.common.vec_env import VecEnv
 
 from envs.edge import BatchPolicy, EdgeEnvFactory, Prefix, ReplayEdgeEnvFactory
 from envs.types import BoolArray, FloatArray
@@ -170,24 +172,18 @@ def run_edge(
     if horizon < 1:
         raise LearnError(f"the edge horizon must be >= 1 step, got {horizon}")
     with seeded(seed):  # the policies' action draws depend on this run alone
-        if replay is not None:
-            venv = cast(ReplayEdgeEnvFactory, factory).make(
-                n,
-                task=None,
-                starts=replay,
-                target=np.asarray(target_point),
-                seed=seed,
-                max_episode_steps=horizon + 1,
-            )
-        else:
-            venv = factory.make(
-                n,
-                task=None,
-                starts=starts,
-                target=np.asarray(target_point),
-                seed=seed,
-                max_episode_steps=horizon + 1,
-            )
+        # a replaying factory takes the prefix as its starts (envs.edge)
+        make: Callable[..., VecEnv] = (
+            cast(ReplayEdgeEnvFactory, factory).make if replay is not None else factory.make
+        )
+        venv = make(
+            n,
+            task=None,
+            starts=replay if replay is not None else starts,
+            target=np.asarray(target_point),
+            seed=seed,
+            max_episode_steps=horizon + 1,
+        )
         try:
             obs = np.asarray(venv.reset(), dtype=np.float32)
             S = np.empty((horizon + 1, n, starts.shape[1]))
