@@ -17,6 +17,9 @@ measured end-to-end success, each with its 95% interval, the accepted procedures
 timesteps, wall-clock seconds and the load average. A run whose graph has no path with
 positive estimates reports "not measured" instead of 0.000 [0.000, 1.000].
 
+``--workers N`` runs N of the runs at once (``--backend process`` on this machine, or ``ray``
+with ``--address`` to join a cluster); rows are saved as runs finish, in any order.
+
 ``--collect`` adds the runs that were stopped before they finished, from their last
 checkpoint (rows with ``"finished": false``).
 
@@ -172,6 +175,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--runs", type=Path, default=Path("runs/experiments"))
+    ap.add_argument("--workers", type=int, default=1, help="runs at once (one process each)")
+    ap.add_argument("--backend", default="process", choices=("process", "ray"))
+    ap.add_argument("--address", default="", help="a Ray cluster to join (with --backend ray)")
     args = ap.parse_args(argv)
     if args.experiment == "table":
         print(table())
@@ -179,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         args.budgets, args.n_eval, args.max_refinements = "4096", 16, 1
     from refine.config import RunConfig
+    from refine.parallel import Job, JobFailed, get_executor
     from spectrl.atomic import atomic_write_text
 
     name = (
@@ -197,24 +204,33 @@ def main(argv: list[str] | None = None) -> int:
         doc.update(experiment=name, machine=platform.platform(), cpus=os.cpu_count())
         atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
         return 0
+    todo = []
     for target, over, tag in plan(args):
         if args.only and not any(o in target for o in args.only):
             continue
         config = RunConfig(**over)
-        key = json.dumps([target, config.to_json()], sort_keys=True)
-        if key in done:
+        if json.dumps([target, config.to_json()], sort_keys=True) in done:
             continue
-        run_dir = args.runs / name / f"{Path(target).stem}-{len(doc['rows'])}"
-        row = run_one(target, run_dir, config, tag)
+        run_dir = args.runs / name / f"{Path(target).stem}-{len(doc['rows']) + len(todo)}"
+        label = f"{Path(target).stem} {tag} seed {config.seed}"
+        todo.append(Job(label, run_one, (target, run_dir, config, tag)))
+
+    def save(i: int, row: Any) -> None:
+        if isinstance(row, JobFailed):
+            print(f"{todo[i].name}: {row}", flush=True)
+            return
         doc["rows"].append(row)
         doc.update(experiment=name, machine=platform.platform(), cpus=os.cpu_count())
         atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
         fin = row["final"]
         print(
-            f"{target} {tag} seed {config.seed}: final end-to-end "
+            f"{todo[i].name}: final end-to-end "
             f"{fin.get('end_to_end', 'not measured')} in {row['seconds']} s",
             flush=True,
         )
+
+    with get_executor(args.backend, args.workers, args.address) as ex:
+        ex.map(todo, on_done=save)
     _plot(doc, out.with_suffix(".png"))
     return 0
 

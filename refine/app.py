@@ -25,6 +25,7 @@ from refine.learn import EdgePolicy, LearnResult
 from refine.learn.policy import edge_tag
 from refine.logs import run_log
 from refine.loop import AcceptedStep, Attempt, RefinementRun, RunHooks
+from refine.parallel import SerialExecutor, get_executor
 from refine.plots import plot_refinement, plot_success
 from refine.run import Checkpoint, RunDir, RunDirError, read_options
 from spectrl.errors import AutoSpecError
@@ -204,7 +205,7 @@ def _run_in(
         run,
         RunBook(target, config, learn, tb),
         tgt,
-        {"target": target, **config.to_json(), "spec_toml": tgt.spec.to_toml()},
+        {"target": target, **config.result_options(), "spec_toml": tgt.spec.to_toml()},
         LabelledLearner(config.learner, learn, tb),
     )
     with run_log(run.path / "refinement.log"):
@@ -237,19 +238,22 @@ def _execute(ctx: _Run, config: RunConfig, resume: bool) -> RefinementRun:
         chain, tried = CertifiedChain(tgt.graph), set()
         initial = _coarse(ctx, partial)
         ctx.commit("refine", chain, initial.policies)
-    refinement = RefinementRun(
-        tgt.factory,
-        ctx.learner,
-        config.refine_config(),
-        chain,
-        initial,
-        hooks=RunDirHooks(ctx, initial),
-        log=LOG.info,
-        tried=tried,
-        resumed=resumed,
-    )
-    ctx.learner.run = refinement
-    refinement.run()
+    with get_executor(config.backend, config.workers, config.address) as executor:
+        if not isinstance(executor, SerialExecutor):
+            LOG.info("candidates of a weak edge are trained on %s", executor.describe())
+        refinement = RefinementRun(
+            tgt.factory,
+            ctx.learner,
+            config.refine_config(),
+            chain,
+            initial,
+            hooks=RunDirHooks(ctx, initial),
+            log=LOG.info,
+            tried=tried,
+            resumed=resumed,
+            executor=executor,
+        )
+        refinement.run()
     _finish(ctx, refinement)
     return refinement
 

@@ -9,6 +9,7 @@ from one record.
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -16,9 +17,10 @@ from typing import Any
 
 from envs.edge import EdgeEnvFactory
 from refine.config import RunConfig
-from refine.learn import LearnConfig, LearnResult, get_learner
+from refine.learn import LearnConfig, Learner, LearnResult, get_learner
 from refine.learn.callbacks import most_timesteps
-from refine.loop import Attempt, RefinementRun
+from refine.loop import Attempt
+from refine.parallel import Job
 from spectrl.graph import AbstractGraph, EdgeKey
 from verify.export import CertifiedChain
 
@@ -27,16 +29,15 @@ SUMMARY_FORMAT = "autospec.summary"
 
 class LabelledLearner:
     """The run's learner, giving every learn call its own TensorBoard directory: ``coarse``,
-    ``resume-step<k>``, or ``step<k>.<i>-<procedure>`` for the i-th candidate of step k."""
+    ``resume-step<k>``, or the loop's label ``step<k>.<i>-<procedure>`` for the i-th candidate of
+    step k."""
 
     def __init__(self, name: str, config: LearnConfig, tensorboard: Path | None) -> None:
         self.name = name
         self.config = config
         self.tensorboard = tensorboard
         self.label = "coarse"
-        #: set once the loop exists: a learn call during a verified attempt is that candidate's
-        self.run: RefinementRun | None = None
-        #: the labels of the learn calls finished in this process
+        #: the labels of the learn calls made in this process (their TensorBoard sub-runs)
         self.labels: list[str] = []
 
     def learn(
@@ -46,22 +47,30 @@ class LabelledLearner:
         *,
         reuse: Mapping[EdgeKey, Any] | None = None,
         on_edge: Any = None,
+        label: str | None = None,
     ) -> LearnResult:
-        label = self._label()
+        name = label or self.label
+        out = self._learner(name).learn(graph, factory, reuse=reuse, on_edge=on_edge)
+        self.labels.append(name)
+        return out
+
+    def job(
+        self,
+        graph: AbstractGraph,
+        factory: EdgeEnvFactory,
+        *,
+        reuse: Mapping[EdgeKey, Any] | None = None,
+        label: str | None = None,
+    ) -> Job[LearnResult]:
+        name = label or self.label
+        self.labels.append(name)
+        return dataclasses.replace(self._learner(name).job(graph, factory, reuse=reuse), name=name)
+
+    def _learner(self, label: str) -> Learner:
         cfg = self.config
         if self.tensorboard is not None:
             cfg = cfg.replace(log_dir=str(self.tensorboard / label))
-        out = get_learner(self.name, cfg).learn(graph, factory, reuse=reuse, on_edge=on_edge)
-        self.labels.append(label)
-        return out
-
-    def _label(self) -> str:
-        atts = self.run.attempts if self.run is not None else []
-        if atts and atts[-1].verified and atts[-1].p_after is None:  # being trained now
-            a = atts[-1]
-            i = sum(1 for b in atts if b.step == a.step)
-            return f"step{a.step}.{i}-{a.procedure}"
-        return self.label
+        return get_learner(self.name, cfg)
 
 
 def budget(config: RunConfig, learn: LearnConfig) -> dict[str, int]:

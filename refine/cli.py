@@ -87,9 +87,9 @@ def _run_options(run: argparse.ArgumentParser) -> None:
     """One option per :class:`~refine.config.RunConfig` field, with its help and default. The
     parsed value is ``None`` unless the option is given, so that --resume knows what the user
     asked to change."""
-    from refine.config import LEARNERS, PPO_CONFIGS, SHAPINGS, RunConfig
+    from refine.config import BACKENDS, LEARNERS, PPO_CONFIGS, SHAPINGS, RunConfig
 
-    choices = {"learner": LEARNERS, "ppo": PPO_CONFIGS, "shaping": SHAPINGS}
+    choices = {"learner": LEARNERS, "ppo": PPO_CONFIGS, "shaping": SHAPINGS, "backend": BACKENDS}
     opts = run.add_argument_group("run options (recorded in run.json; --resume restores them)")
     for f in dataclasses.fields(RunConfig):
         flags = [f"--{f.name.replace('_', '-')}", *(["-p"] if f.name == "threshold" else [])]

@@ -20,8 +20,12 @@ if TYPE_CHECKING:  # the CLI builds its options from this module: --verify runs 
 DEFAULT_SCENARIO = "reach9"
 #: options a resumed run may change (the numbers of the steps already taken do not depend on
 #: them); every other option is the run's own and a different value is refused
-RESUMABLE = ("max_refinements", "threads")
+RESUMABLE = ("max_refinements", "threads", "workers", "backend", "address")
 LEARNERS = ("dirl", "lsts")
+#: where independent jobs run (refine.parallel)
+BACKENDS = ("process", "ray")
+#: options that say where a run's jobs ran, not what it computed (the export leaves them out)
+PLACEMENT = ("workers", "backend", "address")
 
 
 def default_out(target: str, seed: int) -> Path:
@@ -66,18 +70,25 @@ class RunConfig:
     layout: int = _opt(-1, "layout of scenarios generated per seed, e.g. random100 (-1: --seed)")
     edge_horizon: int = _opt(0, "most steps per edge (0: the environment's horizon)")
     threads: int = _opt(1, "torch threads (1 is fastest for small MLPs on few cores)")
+    workers: int = _opt(1, "train this many candidates at once, one worker each (1: in-process)")
+    backend: str = _opt("process", "where workers run: process (this machine) or ray")
+    address: str = _opt("", "Ray cluster to join, e.g. ray://head:10001 ('': start a local Ray)")
 
     def __post_init__(self) -> None:
         if self.learner not in LEARNERS:
             raise _error(f"unknown learner {self.learner!r}; known: {list(LEARNERS)}")
         if self.shaping not in SHAPINGS:
             raise _error(f"unknown shaping {self.shaping!r}; known: {list(SHAPINGS)}")
-        for key in ("timesteps", "n_eval", "threads"):
+        for key in ("timesteps", "n_eval", "threads", "workers"):
             if getattr(self, key) < 1:
                 raise _error(f"{key} must be >= 1, got {getattr(self, key)}")
         for key in ("patience", "avoid_k", "max_refinements", "edge_horizon", "restarts"):
             if getattr(self, key) < 0:
                 raise _error(f"{key} must be >= 0, got {getattr(self, key)}")
+        if self.backend not in BACKENDS:
+            raise _error(f"unknown back end {self.backend!r}; known: {list(BACKENDS)}")
+        if self.address and self.backend != "ray":
+            raise _error(f"address {self.address!r} needs backend 'ray'")
         if self.ppo not in PPO_CONFIGS:
             raise _error(f"unknown PPO configuration {self.ppo!r}; known: {PPO_CONFIGS}")
         if not 0.0 < self.threshold <= 1.0:
@@ -125,6 +136,10 @@ class RunConfig:
 
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+    def result_options(self) -> dict[str, Any]:
+        """The options the results depend on (the certified export records these)."""
+        return {k: v for k, v in self.to_json().items() if k not in PLACEMENT}
 
     @classmethod
     def from_json(cls, doc: Any, where: str = "run options") -> RunConfig:

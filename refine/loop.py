@@ -16,15 +16,16 @@ attempt and accepted step (a run directory checkpoints there).
 from __future__ import annotations
 
 import logging
-import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from envs.edge import EdgeEnvFactory
+from refine.attempts import AcceptedStep, Attempt, Trial
 from refine.explore import ExploreConfig, explore_refine
 from refine.learn import LearnResult, edge_seed
-from refine.procedures import Candidate, CannotRefine, Params, candidates
+from refine.parallel import Executor, Job, JobFailed, SerialExecutor
+from refine.procedures import Candidate, CannotRefine, Outcome, Params, candidates
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
 from verify.export import CertifiedChain
@@ -64,83 +65,19 @@ class LearnerLike(Protocol):
         factory: EdgeEnvFactory,
         *,
         reuse: Mapping[EdgeKey, Any] | None = None,
+        label: str | None = None,
     ) -> LearnResult: ...
 
-
-@dataclass
-class Attempt:
-    """One candidate tried on one weak edge (a row of the refinement log and summary.json)."""
-
-    step: int
-    edge: EdgeKey
-    procedure: str
-    description: str
-    verified: bool
-    accepted: bool = False
-    failure: str | None = None
-    obligations: int = 0
-    verify_seconds: float = 0.0
-    p_before: float = 0.0
-    p_after: float | None = None
-    route: tuple[EdgeKey, ...] = ()
-    timesteps: int = 0
-    seconds: float = 0.0
-    details: dict[str, Any] = field(default_factory=dict)
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "step": self.step,
-            "edge": list(self.edge),
-            "procedure": self.procedure,
-            "description": self.description,
-            "verified": self.verified,
-            "accepted": self.accepted,
-            "failure": self.failure,
-            "obligations": self.obligations,
-            "verify_seconds": round(self.verify_seconds, 4),
-            "success_before": self.p_before,
-            "success_after": self.p_after,
-            "route": [list(e) for e in self.route],
-            "timesteps": self.timesteps,
-            "seconds": round(self.seconds, 2),
-            "details": self.details,
-        }
-
-
-@dataclass(frozen=True, eq=False)
-class Trial:
-    """A verified candidate and what training it gave."""
-
-    candidate: Candidate
-    report: StepReport
-    result: LearnResult
-    attempt: Attempt
-
-    @property
-    def p_after(self) -> float:
-        return self.attempt.p_after or 0.0
-
-
-@dataclass(frozen=True)
-class AcceptedStep:
-    """Step ``index`` of the chain: which procedure refined which edge, and by how much."""
-
-    index: int
-    edge: EdgeKey
-    procedure: str
-    description: str
-    success_before: float
-    success_after: float
-
-    def info(self) -> dict[str, Any]:
-        """The step's record in the certified export."""
-        return {
-            "procedure": self.procedure,
-            "edge": list(self.edge),
-            "description": self.description,
-            "success_before": self.success_before,
-            "success_after": self.success_after,
-        }
+    def job(
+        self,
+        graph: AbstractGraph,
+        factory: EdgeEnvFactory,
+        *,
+        reuse: Mapping[EdgeKey, Any] | None = None,
+        label: str | None = None,
+    ) -> Job[LearnResult]:
+        """The same learn call as a job for an executor (needed only with workers > 1)."""
+        ...
 
 
 class RunHooks:
@@ -224,6 +161,7 @@ class RefinementRun:
         log: Log = _LOG.info,
         tried: set[EdgeKey] | None = None,
         resumed: bool = False,
+        executor: Executor | None = None,
     ) -> None:
         self.factory = factory
         self.learner = learner
@@ -239,6 +177,8 @@ class RefinementRun:
         self.stop_reason = ""
         #: the run continues an interrupted one (its first report is a re-evaluation)
         self.resumed = resumed
+        #: trains up to ``workers`` candidates of a weak edge at once (None: in this process)
+        self.executor = executor
 
     @property
     def graph(self) -> AbstractGraph:
@@ -291,16 +231,10 @@ class RefinementRun:
         """The first verified candidate reaching ``p``, else the best one that improves ``e``."""
         best: Trial | None = None
         g, result = self.graph, self.result
-        for out in candidates(g, e, result.rollouts[e], self.config.params):
-            if isinstance(out, CannotRefine):
-                self.log(f"  {out.procedure}: cannot refine ({out.reason})")
-                continue
-            trial = self._try(out)
-            if trial is None:
-                continue
+        for trial in self._trials(candidates(g, e, result.rollouts[e], self.config.params)):
             if trial.p_after >= self.config.threshold:
                 trial.attempt.accepted = True
-                self.log(f"  accepted {out.procedure}: {out.description}")
+                self.log(f"  accepted {trial.candidate.procedure}: {trial.candidate.description}")
                 return trial
             if trial.p_after > trial.attempt.p_before and (
                 best is None or trial.p_after > best.p_after
@@ -333,22 +267,42 @@ class RefinementRun:
         out = explore_refine(
             self.graph, e, runs or list(ro.trajectories), self.factory, self.config.explore, seed
         )
-        if isinstance(out, CannotRefine):
-            self.log(f"  {out.procedure}: cannot refine ({out.reason})")
-            return None
-        trial = self._try(out)
+        trial = next(self._trials([out]), None)
         if trial is None or trial.p_after <= trial.attempt.p_before:
             return None
         return trial
 
-    def _try(self, cand: Candidate) -> Trial | None:
-        """Verify ``cand``; only if every obligation holds, train it and measure its route."""
-        t0 = time.perf_counter()
+    def _trials(self, outs: Iterable[Outcome]) -> Iterator[Trial]:
+        """The verified candidates of ``outs`` trained, in order. Up to ``workers`` of them are
+        verified ahead and trained together; each is recorded (and the hooks told) only when
+        its turn comes, so a consumer that stops at an accepted candidate leaves the attempts
+        exactly as a serial run would, and the candidates trained past it are dropped."""
+        queue: list[Outcome] = list(outs)
+        while queue:
+            batch: list[_Pending | CannotRefine] = []
+            while queue and sum(isinstance(b, _Pending) and b.rep.ok for b in batch) < self._ahead:
+                out = queue.pop(0)
+                batch.append(out if isinstance(out, CannotRefine) else self._verify(out, batch))
+            todo = [b for b in batch if isinstance(b, _Pending) and b.rep.ok]
+            for p, res in zip(todo, self._train(todo), strict=True):
+                p.result = res
+            for item in batch:
+                trial = self._settle(item)
+                if trial is not None:
+                    yield trial
+
+    @property
+    def _ahead(self) -> int:
+        return 1 if self.executor is None else self.executor.workers
+
+    def _verify(self, cand: Candidate, batch: list[_Pending | CannotRefine]) -> _Pending:
+        """Check every obligation of ``cand``; its attempt is numbered as if every earlier one
+        of the batch were already recorded."""
         g, result = self.graph, self.result
-        before = baseline(result, g, cand)
         rep = verify_step(g, cand.graph, cand.witness, self.config.verify_timeout_ms)
+        step = len(self.chain.steps) + 1
         att = Attempt(
-            len(self.chain.steps) + 1,
+            step,
             cand.edge,
             cand.procedure,
             cand.description,
@@ -356,32 +310,73 @@ class RefinementRun:
             failure=rep.failure,
             obligations=len(rep.results),
             verify_seconds=rep.seconds,
-            p_before=before,
+            p_before=baseline(result, g, cand),
             route=cand.route,
             details=cand.details,
         )
-        self.attempts.append(att)
-        if not rep.ok:
-            self.log(f"  {cand.procedure}: REJECTED by verification: {rep.failure}")
-            self.hooks.on_attempt(self, att)
+        i = sum(a.step == step for a in self.attempts) + sum(isinstance(b, _Pending) for b in batch)
+        if rep.ok:
+            self.log(
+                f"  {cand.procedure}: verified ({len(rep.results)} obligations, "
+                f"{rep.seconds:.2f} s); training {', '.join(f'{a}->{b}' for a, b in cand.train)}"
+            )
+        return _Pending(cand, rep, att, f"step{step}.{i + 1}-{cand.procedure}")
+
+    def _train(self, todo: list[_Pending]) -> list[LearnResult | JobFailed]:
+        """Train the verified candidates: here, one after another, or as jobs on the executor."""
+        g, result = self.graph, self.result
+
+        def reuse(p: _Pending) -> dict[EdgeKey, Any]:
+            return reusable(result, g, p.cand.graph, p.cand.train)
+
+        if self.executor is None or isinstance(self.executor, SerialExecutor):
+            return [
+                self.learner.learn(p.cand.graph, self.factory, reuse=reuse(p), label=p.label)
+                for p in todo
+            ]
+        if len(todo) > 1:
+            self.log(f"  training {len(todo)} candidates at once on {self.executor.describe()}")
+        jobs = [
+            self.learner.job(p.cand.graph, self.factory, reuse=reuse(p), label=p.label)
+            for p in todo
+        ]
+        return self.executor.map(jobs)
+
+    def _settle(self, b: _Pending | CannotRefine) -> Trial | None:
+        """Record one outcome of a batch, in its turn."""
+        if isinstance(b, CannotRefine):
+            self.log(f"  {b.procedure}: cannot refine ({b.reason})")
             return None
-        trained = ", ".join(f"{a}->{b}" for a, b in cand.train)
-        self.log(
-            f"  {cand.procedure}: verified ({len(rep.results)} obligations, "
-            f"{rep.seconds:.2f} s); training {trained}"
-        )
-        res = self.learner.learn(
-            cand.graph, self.factory, reuse=reusable(result, g, cand.graph, cand.train)
-        )
-        att.p_after = route_success(res, cand.route, g)
-        att.timesteps = res.total_timesteps
-        att.seconds = time.perf_counter() - t0
-        self.log(
-            f"  {cand.procedure}: route success {att.p_after:.3f} (was {before:.3f}), "
-            f"end-to-end {res.end_to_end_p:.3f}"
-        )
+        cand, att, res = b.cand, b.attempt, b.result
+        self.attempts.append(att)
+        if not b.rep.ok:
+            self.log(f"  {cand.procedure}: REJECTED by verification: {b.rep.failure}")
+        elif isinstance(res, JobFailed):
+            att.failure = f"training failed: {res}"
+            self.log(f"  {cand.procedure}: {att.failure} (the run goes on)")
+        elif res is not None:
+            att.p_after = route_success(res, cand.route, self.graph)
+            att.timesteps = res.total_timesteps
+            att.seconds = att.verify_seconds + res.total_seconds
+            self.log(
+                f"  {cand.procedure}: route success {att.p_after:.3f} (was {att.p_before:.3f}), "
+                f"end-to-end {res.end_to_end_p:.3f}"
+            )
         self.hooks.on_attempt(self, att)
-        return Trial(cand, rep, res, att)
+        if isinstance(res, JobFailed) or res is None:
+            return None
+        return Trial(cand, b.rep, res, att)
+
+
+@dataclass(eq=False)
+class _Pending:
+    """A candidate verified (or rejected) and, once its batch is trained, its learning result."""
+
+    cand: Candidate
+    rep: StepReport
+    attempt: Attempt
+    label: str
+    result: LearnResult | JobFailed | None = None
 
 
 def report(log: Log, when: str, r: LearnResult) -> None:

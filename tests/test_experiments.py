@@ -25,6 +25,14 @@ def test_nine_rooms_quick(tmp_path: Path) -> None:
         est = row[when]
         assert est["measured"] is False or 0.0 <= est["end_to_end"] <= 1.0
     assert out.with_suffix(".png").exists()
+    # two seeds on two worker processes: rows as they finish, seed 0 the same as run here
+    par = tmp_path / "nine2.json"
+    argv = ["nine", "--quick", "--seeds", "0-1", "--only", "reach9", "--out", str(par)]
+    assert experiments.main([*argv, "--runs", str(tmp_path / "r2"), "--workers", "2"]) == 0
+    rows = {r["config"]["seed"]: r for r in json.loads(par.read_text())["rows"]}
+    assert sorted(rows) == [0, 1]
+    for key in ("initial", "final", "accepted", "timesteps"):
+        assert rows[0][key] == row[key], key
 
 
 def test_random100_quick_on_an_unseen_layout(tmp_path: Path) -> None:

@@ -36,6 +36,7 @@ class FakeResult:
     end_to_end_p: float = 0.0
     end_to_end_ci: tuple[float, float] = (0.0, 1.0)
     total_timesteps: int = 0
+    total_seconds: float = 0.0
 
 
 class FakeLearner:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import copy
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from typing import Any, ClassVar
@@ -12,6 +13,7 @@ from refine.learn.config import LearnConfig
 from refine.learn.policy import EdgePolicy
 from refine.learn.result import LearnResult
 from refine.learn.session import Session
+from refine.parallel.base import Job, Shared
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey
 
@@ -33,11 +35,15 @@ class Learner(ABC):
         reuse: Mapping[EdgeKey, EdgePolicy] | None = None,
         seed: int | None = None,
         on_edge: Callable[[EdgeKey, EdgePolicy], None] | None = None,
+        label: str | None = None,
     ) -> LearnResult:
         """Learn edge policies for ``graph``. ``reuse``: already trained policies for some
         edges, which are re-evaluated from the new start distributions but not trained.
-        ``on_edge(edge, policy)`` is called after each newly trained edge (to checkpoint it)."""
+        ``on_edge(edge, policy)`` is called after each newly trained edge (to checkpoint it).
+        ``label`` names the call: its TensorBoard logs go to ``log_dir/label``."""
         cfg = self.config if seed is None else self.config.replace(seed=seed)
+        if label and cfg.log_dir is not None:
+            cfg = cfg.replace(log_dir=f"{cfg.log_dir}/{label}")
         for e in reuse or {}:
             if e not in graph.edges:
                 raise LearnError(
@@ -48,5 +54,37 @@ class Learner(ABC):
         self._run(session, dict(reuse or {}))
         return session.result()
 
+    def job(
+        self,
+        graph: AbstractGraph,
+        factory: EdgeEnvFactory,
+        *,
+        reuse: Mapping[EdgeKey, EdgePolicy] | None = None,
+        label: str | None = None,
+    ) -> Job[LearnResult]:
+        """This learn call as a job for :mod:`refine.parallel` (a worker process or a Ray
+        task), with no progress bar: workers share one terminal. It gives what :meth:`learn`
+        gives here."""
+        quiet = copy.copy(self)
+        quiet.config = self.config.replace(progress=False)
+        return Job(
+            label or f"{self.name} on {len(graph.edges)} edges",
+            learn_in_job,
+            (quiet, graph, Shared(factory)),
+            {"reuse": dict(reuse or {}), "label": label},
+        )
+
     @abstractmethod
     def _run(self, session: Session, reuse: dict[EdgeKey, EdgePolicy]) -> None: ...
+
+
+def learn_in_job(
+    learner: Learner,
+    graph: AbstractGraph,
+    factory: EdgeEnvFactory,
+    *,
+    reuse: Mapping[EdgeKey, EdgePolicy],
+    label: str | None,
+) -> LearnResult:
+    """What a :meth:`Learner.job` runs, wherever it runs."""
+    return learner.learn(graph, factory, reuse=reuse, label=label)

@@ -1,0 +1,326 @@
+"""Independent jobs on this process, a pool of worker processes and Ray: the same outcomes in
+the same order, failed jobs retried then reported, dead workers replaced, and a refinement run
+whose candidates train in parallel gives the serial run's export, numbers and policies."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import refine.loop as loop
+from refine.cli import main
+from refine.loop import RefineConfig, RefinementRun
+from refine.parallel import (
+    Executor,
+    ExecutorError,
+    Job,
+    JobFailed,
+    ProcessExecutor,
+    SerialExecutor,
+    Shared,
+    get_executor,
+    run_job,
+)
+from refine.procedures import Candidate
+from spectrl.regions import Region
+from verify.export import CertifiedChain
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from test_refine_loop import FakeLearner, FakeResult, FakeRollouts, _graph  # noqa: E402
+
+# ---------------------------------------------------------------- jobs a worker can import
+
+
+def square(x: int) -> int:
+    return x * x
+
+
+def pid_of(shared: Any) -> tuple[int, int]:
+    return os.getpid(), id(shared)
+
+
+def fail(message: str) -> None:
+    raise ValueError(message)
+
+
+def die_once(marker: str) -> str:
+    """Kill this worker the first time; succeed when tried again."""
+    if not os.path.exists(marker):
+        Path(marker).write_text("x")
+        os.kill(os.getpid(), signal.SIGKILL)
+    return "second try"
+
+
+def die(_: int) -> None:
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _jobs(n: int) -> list[Job[int]]:
+    return [Job(f"square{i}", square, (i,)) for i in range(n)]
+
+
+# ---------------------------------------------------------------- executors
+
+
+@pytest.fixture(scope="module")
+def pool() -> Any:
+    with ProcessExecutor(2, retries=1) as ex:
+        yield ex
+
+
+def test_the_cli_knows_every_back_end() -> None:
+    from refine import parallel
+    from refine.config import BACKENDS
+
+    assert BACKENDS == parallel.BACKENDS
+
+
+def test_get_executor_chooses_and_refuses() -> None:
+    assert isinstance(get_executor("process", 1), SerialExecutor)
+    assert isinstance(get_executor("process", 2), ProcessExecutor)
+    with pytest.raises(ExecutorError, match="unknown back end 'slurm'"):
+        get_executor("slurm", 2)
+    with pytest.raises(ExecutorError, match="needs --backend ray"):
+        get_executor("process", 2, address="ray://head:10001")
+    with pytest.raises(ExecutorError, match="workers must be an integer >= 1, got 0"):
+        SerialExecutor(0)
+
+
+def test_outcomes_come_in_job_order(pool: ProcessExecutor) -> None:
+    want = [i * i for i in range(7)]
+    assert SerialExecutor().map(_jobs(7)) == want
+    assert pool.map(_jobs(7)) == want
+
+
+def test_a_shared_argument_is_unpickled_once_per_worker(pool: ProcessExecutor) -> None:
+    big = Shared(list(range(1000)))
+    out = pool.map([Job(f"j{i}", pid_of, (big,)) for i in range(8)])
+    per_worker: dict[int, set[int]] = {}
+    for pid, obj in out:
+        per_worker.setdefault(pid, set()).add(obj)
+    assert all(len(objs) == 1 for objs in per_worker.values()), per_worker
+
+
+def test_a_raising_job_is_retried_then_reported(pool: ProcessExecutor) -> None:
+    for ex in (SerialExecutor(retries=1), pool):
+        out = ex.map([Job("bad", fail, ("no luck",)), *_jobs(2)])
+        bad = out[0]
+        assert isinstance(bad, JobFailed) and bad.tries == 2 and bad.name == "bad"
+        assert "ValueError: no luck" in bad.error and "no luck" in str(bad)
+        assert out[1:] == [0, 1]
+
+
+def test_a_dead_worker_is_replaced_and_its_job_tried_again(
+    pool: ProcessExecutor, tmp_path: Path
+) -> None:
+    out = pool.map([Job("dies once", die_once, (str(tmp_path / "m"),)), *_jobs(3)])
+    assert out == ["second try", 0, 1, 4]
+    # a job that always kills its worker uses up its tries; the others still finish
+    out = pool.map([Job("killer", die, (0,)), *_jobs(3)])
+    assert isinstance(out[0], JobFailed) and "worker process died" in out[0].error
+    assert out[1:] == [0, 1, 4], "a death is charged to the job that died, not its neighbours"
+    assert pool.map(_jobs(2)) == [0, 1], "the pool works again afterwards"
+
+
+def test_ray_runs_jobs_and_reports_failures() -> None:
+    ray = pytest.importorskip("ray")
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    with get_executor("ray", 2, retries=1) as ex:
+        assert ex.map(_jobs(4)) == [0, 1, 4, 9]
+        bad = ex.map([Job("bad", fail, ("on ray",))])[0]
+        assert isinstance(bad, JobFailed) and "on ray" in bad.error
+    assert not ray.is_initialized(), "the local Ray it started is shut down"
+
+
+# ---------------------------------------------------------------- the loop
+
+
+class InProcess(Executor):
+    """Runs jobs here but claims ``workers``, so the loop trains candidates ahead."""
+
+    backend = "test"
+
+    def __init__(self, workers: int) -> None:
+        super().__init__(workers)
+        self.batches: list[int] = []
+
+    def map(self, jobs: Sequence[Job[Any]], on_done: Any = None) -> list[Any]:
+        self.batches.append(len(jobs))
+        return [run_job(j) for j in jobs]
+
+
+class JobLearner(FakeLearner):
+    def job(self, graph: Any, factory: Any, **kw: Any) -> Job[Any]:
+        return Job(kw.get("label") or "learn", self.learn, (graph, factory))
+
+
+def test_candidates_trained_ahead_leave_the_serial_attempts(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Three candidates trained at once; the first reaches p, so the run records only it (as the
+    serial run does, which never trains the other two)."""
+    g, e = _graph(), ("START", "GOAL")
+    cands = []
+    for i, hi in enumerate((9.0, 9.5, 9.8)):
+        V = dict(g.vertices, GOAL=Region.box([8, 8], [hi, 10]))
+        h = {v: v for v in V}
+        cands.append(Candidate("reach_refine", e, g.replace(vertices=V), h, (e,), (e,), f"c{i}"))
+    monkeypatch.setattr(loop, "candidates", lambda *a, **k: cands)
+
+    def outcome(graph: Any) -> FakeResult:
+        p = 0.1 if graph is g else 1.0
+        return FakeResult(graph, {e: FakeRollouts(p)}, ("START", "GOAL"))
+
+    def run(executor: Executor | None) -> RefinementRun:
+        learner = JobLearner(outcome)
+        initial = learner.learn(g, None)
+        config = RefineConfig(max_refinements=1, explore=None)
+        chain = CertifiedChain(g)
+        r = RefinementRun(
+            None, learner, config, chain, initial, log=lambda s: None, executor=executor
+        )  # type: ignore[arg-type]
+        return r.run()
+
+    ahead = InProcess(3)
+    serial, parallel = run(None), run(ahead)
+    assert ahead.batches == [3]
+
+    def rows(r: RefinementRun) -> list[dict[str, Any]]:
+        drop = ("seconds", "verify_seconds")
+        return [{k: v for k, v in a.to_json().items() if k not in drop} for a in r.attempts]
+
+    assert rows(parallel) == rows(serial)
+    assert [a.description for a in parallel.attempts] == ["c0"] and parallel.attempts[0].accepted
+    assert parallel.chain.current == serial.chain.current
+
+
+# ---------------------------------------------------------------- whole runs
+
+ARGS = ["run", "reach9", "--timesteps", "1000", "--n-eval", "16", "-p", "0.3"]
+ARGS += ["--max-refinements", "2", "--seed", "3", "--quiet", "--no-progress"]
+
+
+def _numbers(run: Path) -> Any:
+    s = json.loads((run / "summary.json").read_text())
+
+    def strip(x: Any) -> Any:
+        if isinstance(x, dict):
+            skip = ("seconds", "verify_seconds", "workers", "backend", "address")
+            return {k: strip(v) for k, v in x.items() if k not in skip}
+        if isinstance(x, list):
+            return [strip(v) for v in x]
+        return x
+
+    return strip(s)
+
+
+def _same(a: Path, b: Path) -> None:
+    import torch
+
+    from refine.learn import load_policies
+
+    assert (a / "certified.json").read_text() == (b / "certified.json").read_text()
+    assert _numbers(a) == _numbers(b)
+    pa, pb = load_policies(a / "policies"), load_policies(b / "policies")
+    assert sorted(pa) == sorted(pb)
+    for e in pa:
+        x, y = pa[e].model.policy.state_dict(), pb[e].model.policy.state_dict()
+        assert all(torch.equal(x[k], y[k]) for k in x), e
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("par") / "serial"
+    assert main([*ARGS, "--out", str(out)]) == 0
+    return out
+
+
+def test_a_process_pool_run_is_the_serial_run(serial_run: Path, tmp_path: Path) -> None:
+    assert main([*ARGS, "--out", str(tmp_path / "pool"), "--workers", "2"]) == 0
+    _same(serial_run, tmp_path / "pool")
+    log = (tmp_path / "pool" / "refinement.log").read_text()
+    assert "training 2 candidates at once on 2 process worker(s)" in log
+    assert "[step1.2-add_refine]" in log, "the workers' log lines reach the run's log"
+
+
+def test_a_ray_run_is_the_serial_run(serial_run: Path, tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    out = tmp_path / "ray"
+    assert main([*ARGS, "--out", str(out), "--workers", "2", "--backend", "ray"]) == 0
+    _same(serial_run, out)
+
+
+def test_a_worker_killed_mid_run_does_not_lose_the_run(serial_run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "killed"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cmd = [sys.executable, "-m", "refine", *ARGS, "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env)
+    log, killed = out / "refinement.log", None
+    deadline = time.monotonic() + 300
+    while killed is None and proc.poll() is None and time.monotonic() < deadline:
+        if log.exists() and "training 2 candidates at once" in log.read_text():
+            killed = _kill_a_worker(proc.pid)
+        time.sleep(0.02)
+    assert proc.wait(timeout=600) == 0
+    assert killed is not None, "no worker was found to kill"
+    assert "a worker process died" in log.read_text()
+    _same(serial_run, out)
+
+
+def _kill_a_worker(parent: int) -> int | None:
+    for pid in _workers(parent):
+        os.kill(pid, signal.SIGKILL)
+        return pid
+    return None
+
+
+def test_kill_9_during_a_parallel_batch_leaves_no_worker_and_resumes(
+    serial_run: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "k9"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cmd = [sys.executable, "-m", "refine", *ARGS, "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stderr=subprocess.DEVNULL)
+    log, workers = out / "refinement.log", []
+    deadline = time.monotonic() + 300
+    while not workers and proc.poll() is None and time.monotonic() < deadline:
+        if log.exists() and "training 2 candidates at once" in log.read_text():
+            workers = _workers(proc.pid)
+        time.sleep(0.02)
+    assert workers, "the run had no workers to orphan"
+    proc.kill()
+    proc.wait()
+    time.sleep(3.0)
+    assert not [w for w in workers if _alive(w)], "orphaned workers run on"
+    assert main(["run", "--out", str(out), "--resume", "--quiet", "--no-progress"]) == 0
+    _same(serial_run, out)
+
+
+def _workers(parent: int) -> list[int]:
+    kids = subprocess.run(["pgrep", "-P", str(parent)], capture_output=True, text=True).stdout
+    return [p for p in map(int, kids.split()) if b"spawn_main" in _cmdline(p)]
+
+
+def _alive(pid: int) -> bool:
+    """Running, not a zombie (an orphan's exit may be reaped late in a container)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
