@@ -231,7 +231,9 @@ class RefinementRun:
         """The first verified candidate reaching ``p``, else the best one that improves ``e``."""
         best: Trial | None = None
         g, result = self.graph, self.result
-        for trial in self._trials(candidates(g, e, result.rollouts[e], self.config.params)):
+        outs = list(candidates(g, e, result.rollouts[e], self.config.params))
+        route = self._route_ahead(e, outs)
+        for trial in self._trials(outs, route):
             if trial.p_after >= self.config.threshold:
                 trial.attempt.accepted = True
                 self.log(f"  accepted {trial.candidate.procedure}: {trial.candidate.description}")
@@ -241,7 +243,7 @@ class RefinementRun:
             ):
                 best = trial
         if best is None and self.config.explore is not None:
-            best = self._explore(e)
+            best = self._explore(e, route)
         if best is not None and best.p_after >= self.config.threshold:
             best.attempt.accepted = True
             self.log(f"  accepted {best.candidate.procedure}: {best.candidate.description}")
@@ -257,33 +259,57 @@ class RefinementRun:
         self.log(f"  no verified candidate improved {e[0]} -> {e[1]}")
         return None
 
-    def _explore(self, e: EdgeKey) -> Trial | None:
-        """RouteRefine: where no candidate improved ``e``, waypoints along an explored route."""
+    def _explore(self, e: EdgeKey, route: _Pending | CannotRefine | None) -> Trial | None:
+        """RouteRefine: where no candidate improved ``e``, waypoints along an explored route
+        (``route``: its candidate, already made and perhaps trained, see :meth:`_route_ahead`)."""
+        trial = (
+            self._settle(route) if route is not None else next(self._trials([self._route(e)]), None)
+        )
+        if trial is None or trial.p_after <= trial.attempt.p_before:
+            return None
+        return trial
+
+    def _route(self, e: EdgeKey) -> Outcome:
         assert self.config.explore is not None
         ro = self.result.rollouts[e]
         seed = edge_seed(self.config.seed, e, f"explore{len(self.chain.steps)}")
         # the route that is missing starts where the runs fail
         runs = [t for t, ok in zip(ro.trajectories, ro.success, strict=True) if not ok]
-        out = explore_refine(
+        return explore_refine(
             self.graph, e, runs or list(ro.trajectories), self.factory, self.config.explore, seed
         )
-        trial = next(self._trials([out]), None)
-        if trial is None or trial.p_after <= trial.attempt.p_before:
-            return None
-        return trial
 
-    def _trials(self, outs: Iterable[Outcome]) -> Iterator[Trial]:
+    def _route_ahead(self, e: EdgeKey, outs: list[Outcome]) -> _Pending | CannotRefine | None:
+        """With workers, for an edge that no run traversed (where RouteRefine is the likely way
+        on), RouteRefine's candidate is made and verified now and trained with the first batch.
+        The decision is the serial run's: it is used, and recorded, only if no other candidate
+        improves the edge, which is when the serial run would make and train the same one."""
+        if self.config.explore is None or self._ahead == 1 or any(self.result.rollouts[e].success):
+            return None
+        out = self._route(e)
+        if isinstance(out, CannotRefine):
+            return out
+        return self._verify(out, sum(isinstance(o, Candidate) for o in outs))
+
+    def _trials(
+        self, outs: Iterable[Outcome], extra: _Pending | CannotRefine | None = None
+    ) -> Iterator[Trial]:
         """The verified candidates of ``outs`` trained, in order. Up to ``workers`` of them are
-        verified ahead and trained together; each is recorded (and the hooks told) only when
+        verified ahead and trained together (``extra``, a candidate made ahead, is trained with
+        the first batch but not recorded here); each is recorded (and the hooks told) only when
         its turn comes, so a consumer that stops at an accepted candidate leaves the attempts
         exactly as a serial run would, and the candidates trained past it are dropped."""
         queue: list[Outcome] = list(outs)
-        while queue:
+        first = True
+        while queue or first:
             batch: list[_Pending | CannotRefine] = []
             while queue and sum(isinstance(b, _Pending) and b.rep.ok for b in batch) < self._ahead:
                 out = queue.pop(0)
                 batch.append(out if isinstance(out, CannotRefine) else self._verify(out, batch))
             todo = [b for b in batch if isinstance(b, _Pending) and b.rep.ok]
+            if first and isinstance(extra, _Pending) and extra.rep.ok:
+                todo.append(extra)
+            first = False
             for p, res in zip(todo, self._train(todo), strict=True):
                 p.result = res
             for item in batch:
@@ -295,9 +321,9 @@ class RefinementRun:
     def _ahead(self) -> int:
         return 1 if self.executor is None else self.executor.workers
 
-    def _verify(self, cand: Candidate, batch: list[_Pending | CannotRefine]) -> _Pending:
-        """Check every obligation of ``cand``; its attempt is numbered as if every earlier one
-        of the batch were already recorded."""
+    def _verify(self, cand: Candidate, earlier: list[_Pending | CannotRefine] | int) -> _Pending:
+        """Check every obligation of ``cand``; its attempt is numbered as if the ``earlier``
+        candidates (of its batch, or a count) were already recorded."""
         g, result = self.graph, self.result
         rep = verify_step(g, cand.graph, cand.witness, self.config.verify_timeout_ms)
         step = len(self.chain.steps) + 1
@@ -314,7 +340,9 @@ class RefinementRun:
             route=cand.route,
             details=cand.details,
         )
-        i = sum(a.step == step for a in self.attempts) + sum(isinstance(b, _Pending) for b in batch)
+        if not isinstance(earlier, int):
+            earlier = sum(isinstance(b, _Pending) for b in earlier)
+        i = sum(a.step == step for a in self.attempts) + earlier
         if rep.ok:
             self.log(
                 f"  {cand.procedure}: verified ({len(rep.results)} obligations, "

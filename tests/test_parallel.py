@@ -324,3 +324,61 @@ def _cmdline(pid: int) -> bytes:
         return Path(f"/proc/{pid}/cmdline").read_bytes()
     except OSError:
         return b""
+
+
+@pytest.mark.parametrize("regular_helps", [False, True])
+def test_a_route_trained_ahead_is_used_exactly_when_the_serial_run_would_use_it(
+    monkeypatch: pytest.MonkeyPatch, regular_helps: bool
+) -> None:
+    """An edge no run traversed: with workers, RouteRefine's candidate trains beside the other
+    candidates; it is recorded and accepted only when none of them improved the edge."""
+    import numpy as np
+
+    g, e = _graph(), ("START", "GOAL")
+
+    def cand(hi: float, name: str, proc: str) -> Candidate:
+        V = dict(g.vertices, GOAL=Region.box([8, 8], [hi, 10]))
+        return Candidate(proc, e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), name)
+
+    other = cand(9.0, "other", "or_refine")
+    route = cand(9.5, "route", "route_refine")
+    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [other])
+    made: list[int] = []
+
+    def explore(*a: Any, **k: Any) -> Candidate:
+        made.append(1)
+        return route
+
+    monkeypatch.setattr(loop, "explore_refine", explore)
+    p_other = 0.5 if regular_helps else 0.0
+
+    def outcome(graph: Any) -> FakeResult:
+        p = 0.0 if graph is g else p_other if graph is other.graph else 0.6
+        ro = FakeRollouts(p, (np.zeros((2, 2)),), np.zeros(1, bool))
+        return FakeResult(graph, {e: ro}, ("START", "GOAL"))
+
+    def run(executor: Executor | None) -> RefinementRun:
+        learner = JobLearner(outcome)
+        chain, initial = CertifiedChain(g), learner.learn(g, None)
+        config = RefineConfig(max_refinements=1)
+        return RefinementRun(
+            None,  # type: ignore[arg-type]
+            learner,
+            config,
+            chain,
+            initial,
+            log=lambda s: None,
+            executor=executor,
+        ).run()
+
+    def rows(r: RefinementRun) -> list[tuple[str, bool, float | None]]:
+        return [(a.description, a.accepted, a.p_after) for a in r.attempts]
+
+    ahead = InProcess(2)
+    serial, parallel = run(None), run(ahead)
+    assert rows(parallel) == rows(serial)
+    assert ahead.batches == [2], "the route trained beside the other candidate"
+    want = (
+        [("other", True, 0.5)] if regular_helps else [("other", False, 0.0), ("route", True, 0.6)]
+    )
+    assert rows(parallel) == want
