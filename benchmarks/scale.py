@@ -3,6 +3,7 @@ run (candidates of a weak edge trained at once) and a seed sweep (whole runs at 
 the serial path, a pool of worker processes and a local Ray; plus what a job moves.
 
     python benchmarks/scale.py            # the measurements (about 30 minutes here)
+    python benchmarks/scale.py --part sweep   # one of them (run, sweep); the others are kept
     python benchmarks/scale.py --quick    # tiny budgets (the tests)
 
 Every configuration must give the same certified export as the serial run (checked, and
@@ -92,8 +93,9 @@ def sweep(
     }
 
 
-def moved(target: str, run_dir: Path, layout: int) -> dict[str, int]:
-    """Bytes a candidate job sends (graph, factory, reused policies) and a result returns."""
+def moved(target: str, run_dir: Path, layout: int, n_eval: int) -> dict[str, int]:
+    """Bytes a candidate job sends (graph, factory, reused policies) and its result returns
+    (policies and ``n_eval`` rollouts per edge)."""
     from refine.app import resolve
     from refine.learn import get_learner
     from refine.run import RunDir
@@ -103,9 +105,13 @@ def moved(target: str, run_dir: Path, layout: int) -> dict[str, int]:
     if ckpt is None:
         raise SystemExit(f"{run_dir} has no checkpoint")
     graph, policies = ckpt.chain.current, ckpt.policies
-    job = get_learner("dirl").job(graph, tgt.factory, reuse=policies)
+    learner = get_learner("dirl", n_eval=n_eval, n_path_eval=n_eval)
+    job = learner.job(graph, tgt.factory, reuse=policies)
+    result = learner.learn(graph, tgt.factory, reuse=policies)  # re-evaluation only
     return {
         "job_bytes": len(pickle.dumps(job)),
+        "result_bytes": len(pickle.dumps(result)),
+        "n_eval": n_eval,
         "factory_bytes": len(pickle.dumps(tgt.factory)),
         "policies_reused": len(policies),
         "policy_bytes_each": len(pickle.dumps(next(iter(policies.values())))),
@@ -124,7 +130,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--layout", type=int, default=7, help="random100 generator seed")
     ap.add_argument("--out", type=Path, default=RESULTS / "scale.json")
     ap.add_argument("--runs", type=Path, default=Path("runs/scale"))
+    ap.add_argument("--part", choices=("run", "sweep"), default=None, help="measure only this")
+    ap.add_argument(
+        "--moved-only", action="store_true", help="measure only what a job moves, from --runs"
+    )
     args = ap.parse_args(argv)
+    if args.moved_only:
+        doc = json.loads(args.out.read_text())
+        n_eval = doc["random100_run"]["options"]["n_eval"]
+        doc["moved"] = moved("random100", args.runs / "run-process1", args.layout, n_eval)
+        from spectrl.atomic import atomic_write_text
+
+        atomic_write_text(args.out, json.dumps(doc, indent=1) + "\n")
+        print(json.dumps(doc["moved"], indent=1))
+        return 0
     has_ray = _has_ray()
     setups = [s for s in SETUPS if s[0] != "ray" or has_ray]
     if args.quick:
@@ -132,43 +151,61 @@ def main(argv: list[str] | None = None) -> int:
         sweep_opts = {"timesteps": 1024, "n_eval": 16, "max_refinements": 1}
         seeds = [0, 1]
     else:
-        run_opts = {"timesteps": 24_576, "n_eval": 200, "max_refinements": 2, "layout": args.layout}
-        sweep_opts = {"timesteps": 16_384, "n_eval": 200, "max_refinements": 2}
+        run_opts = {"timesteps": 16_384, "n_eval": 200, "max_refinements": 2, "layout": args.layout}
+        sweep_opts = {"timesteps": 40_000, "n_eval": 300, "max_refinements": 5}
         seeds = [0, 1, 2, 3]
+    old = json.loads(args.out.read_text()) if args.part and args.out.exists() else {}
     doc: dict[str, Any] = {
+        **old,
         "machine": platform.platform(),
         "cpus": os.cpu_count(),
         "quick": args.quick,
         "ray": has_ray,
-        "random100_run": {"target": "random100", "options": run_opts, "rows": []},
-        "seed_sweep": {"target": "reach9", "options": sweep_opts, "seeds": seeds, "rows": []},
     }
-    runs = doc["random100_run"]["rows"]
+    ok = True
+    if args.part in (None, "run"):
+        doc["random100_run"] = part_run(run_opts, args, setups)
+        n = run_opts["n_eval"]
+        doc["moved"] = moved("random100", args.runs / "run-process1", args.layout, n)
+        ok = ok and all(r["same_export"] for r in doc["random100_run"]["rows"])
+    if args.part in (None, "sweep"):
+        doc["seed_sweep"] = part_sweep(sweep_opts, seeds, args, setups)
+        ok = ok and all(r["same_exports"] for r in doc["seed_sweep"]["rows"])
+    from spectrl.atomic import atomic_write_text
+
+    atomic_write_text(args.out, json.dumps(doc, indent=1) + "\n")
+    print(json.dumps({k: doc.get(k) for k in ("random100_run", "seed_sweep", "moved")}, indent=1))
+    return 0 if ok else 1
+
+
+def part_run(
+    opts: dict[str, Any], args: argparse.Namespace, setups: list[tuple[str, int]]
+) -> dict[str, Any]:
+    rows = []
     for backend, workers in setups:
         out = args.runs / f"run-{backend}{workers}"
-        runs.append(one_run("random100", run_opts, out, backend, workers))
-        print(f"random100 run, {workers} {backend}: {runs[-1]['seconds']} s", flush=True)
-    base = runs[0]
-    for r in runs:
-        r["same_export"] = r["export"] == base["export"]
-        r["speedup"] = round(base["seconds"] / r["seconds"], 2)
-    doc["moved"] = moved("random100", args.runs / "run-process1", args.layout)
-    _strip(runs, "export")
-    rows = doc["seed_sweep"]["rows"]
+        rows.append(one_run("random100", opts, out, backend, workers))
+        print(f"random100 run, {workers} {backend}: {rows[-1]['seconds']} s", flush=True)
+    for r in rows:
+        r["same_export"] = r["export"] == rows[0]["export"]
+        r["speedup"] = round(rows[0]["seconds"] / r["seconds"], 2)
+    _strip(rows, "export")
+    return {"target": "random100", "options": opts, "rows": rows}
+
+
+def part_sweep(
+    opts: dict[str, Any], seeds: list[int], args: argparse.Namespace, setups: list[tuple[str, int]]
+) -> dict[str, Any]:
+    rows = []
     for backend, workers in setups:
         out = args.runs / f"sweep-{backend}{workers}"
-        rows.append(sweep("reach9", sweep_opts, seeds, out, backend, workers))
+        rows.append(sweep("reach9", opts, seeds, out, backend, workers))
         print(f"sweep of {len(seeds)} seeds, {workers} {backend}: {rows[-1]['seconds']} s")
     for r in rows:
         r["same_exports"] = r["exports"] == rows[0]["exports"]
         r["speedup"] = round(rows[0]["seconds"] / r["seconds"], 2)
     _strip(rows, "exports")
-    from spectrl.atomic import atomic_write_text
-
-    atomic_write_text(args.out, json.dumps(doc, indent=1) + "\n")
-    print(json.dumps({k: doc[k] for k in ("random100_run", "seed_sweep", "moved")}, indent=1))
-    ok = all(r["same_export"] for r in runs) and all(r["same_exports"] for r in rows)
-    return 0 if ok else 1
+    return {"target": "reach9", "options": opts, "seeds": seeds, "rows": rows}
 
 
 def _has_ray() -> bool:

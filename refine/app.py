@@ -25,7 +25,7 @@ from refine.learn import EdgePolicy, LearnResult
 from refine.learn.policy import edge_tag
 from refine.logs import run_log
 from refine.loop import AcceptedStep, Attempt, RefinementRun, RunHooks
-from refine.parallel import SerialExecutor, get_executor
+from refine.parallel import Executor, SerialExecutor, get_executor
 from refine.plots import plot_refinement, plot_success
 from refine.run import Checkpoint, RunDir, RunDirError, read_options
 from spectrl.errors import AutoSpecError
@@ -218,6 +218,16 @@ def _run_in(
 
 
 def _execute(ctx: _Run, config: RunConfig, resume: bool) -> RefinementRun:
+    with get_executor(config.backend, config.workers, config.address) as executor:
+        if not isinstance(executor, SerialExecutor):
+            LOG.info("independent edges and candidates are trained on %s", executor.describe())
+            ctx.learner.executor = executor
+        refinement = _refine(ctx, config, resume, executor)
+    _finish(ctx, refinement)
+    return refinement
+
+
+def _refine(ctx: _Run, config: RunConfig, resume: bool, executor: Executor) -> RefinementRun:
     run, book, tgt = ctx.run, ctx.book, ctx.tgt
     ckpt = run.checkpoint() if resume else None
     _announce(ctx, config)
@@ -238,24 +248,19 @@ def _execute(ctx: _Run, config: RunConfig, resume: bool) -> RefinementRun:
         chain, tried = CertifiedChain(tgt.graph), set()
         initial = _coarse(ctx, partial)
         ctx.commit("refine", chain, initial.policies)
-    with get_executor(config.backend, config.workers, config.address) as executor:
-        if not isinstance(executor, SerialExecutor):
-            LOG.info("candidates of a weak edge are trained on %s", executor.describe())
-        refinement = RefinementRun(
-            tgt.factory,
-            ctx.learner,
-            config.refine_config(),
-            chain,
-            initial,
-            hooks=RunDirHooks(ctx, initial),
-            log=LOG.info,
-            tried=tried,
-            resumed=resumed,
-            executor=executor,
-        )
-        refinement.run()
-    _finish(ctx, refinement)
-    return refinement
+    refinement = RefinementRun(
+        tgt.factory,
+        ctx.learner,
+        config.refine_config(),
+        chain,
+        initial,
+        hooks=RunDirHooks(ctx, initial),
+        log=LOG.info,
+        tried=tried,
+        resumed=resumed,
+        executor=executor,
+    )
+    return refinement.run()
 
 
 def _announce(ctx: _Run, config: RunConfig) -> None:

@@ -20,7 +20,7 @@ from refine.config import RunConfig
 from refine.learn import LearnConfig, Learner, LearnResult, get_learner
 from refine.learn.callbacks import most_timesteps
 from refine.loop import Attempt
-from refine.parallel import Job
+from refine.parallel import Executor, Job
 from spectrl.graph import AbstractGraph, EdgeKey
 from verify.export import CertifiedChain
 
@@ -39,6 +39,8 @@ class LabelledLearner:
         self.label = "coarse"
         #: the labels of the learn calls made in this process (their TensorBoard sub-runs)
         self.labels: list[str] = []
+        #: trains independent edges of a learn call made here at once (None: one by one)
+        self.executor: Executor | None = None
 
     def learn(
         self,
@@ -50,7 +52,9 @@ class LabelledLearner:
         label: str | None = None,
     ) -> LearnResult:
         name = label or self.label
-        out = self._learner(name).learn(graph, factory, reuse=reuse, on_edge=on_edge)
+        out = self._learner(name).learn(
+            graph, factory, reuse=reuse, on_edge=on_edge, executor=self.executor
+        )
         self.labels.append(name)
         return out
 

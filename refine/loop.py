@@ -286,6 +286,10 @@ class RefinementRun:
         improves the edge, which is when the serial run would make and train the same one."""
         if self.config.explore is None or self._ahead == 1 or any(self.result.rollouts[e].success):
             return None
+        self.log(
+            "  route_refine: made ahead, to train beside the other candidates (used only if "
+            "none of them improves the edge)"
+        )
         out = self._route(e)
         if isinstance(out, CannotRefine):
             return out

@@ -382,3 +382,17 @@ def test_a_route_trained_ahead_is_used_exactly_when_the_serial_run_would_use_it(
         [("other", True, 0.5)] if regular_helps else [("other", False, 0.0), ("route", True, 0.6)]
     )
     assert rows(parallel) == want
+
+
+def test_the_out_edges_of_a_vertex_train_at_once_with_the_serial_results(tmp_path: Path) -> None:
+    """or9's source has two out-edges: DiRL trains them as jobs, with the same books, export,
+    policies and TensorBoard sub-runs as one after another."""
+    args = ["run", "or9", "--timesteps", "1000", "--n-eval", "16", "-p", "0.9"]
+    args += ["--max-refinements", "1", "--seed", "2", "--quiet", "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "s")]) == 0
+    assert main([*args, "--out", str(tmp_path / "p"), "--workers", "2"]) == 0
+    _same(tmp_path / "s", tmp_path / "p")
+    for d in ("s", "p"):
+        tb = tmp_path / d / "tensorboard" / "coarse"
+        assert sorted(p.name for p in tb.iterdir()) == ["START-to-MID1", "START-to-MID2", "learner"]
+        assert list((tb / "START-to-MID2").glob("events.out.tfevents.*"))

@@ -13,7 +13,7 @@ from refine.learn.config import LearnConfig
 from refine.learn.policy import EdgePolicy
 from refine.learn.result import LearnResult
 from refine.learn.session import Session
-from refine.parallel.base import Job, Shared
+from refine.parallel.base import Executor, Job, Shared
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey
 
@@ -36,11 +36,14 @@ class Learner(ABC):
         seed: int | None = None,
         on_edge: Callable[[EdgeKey, EdgePolicy], None] | None = None,
         label: str | None = None,
+        executor: Executor | None = None,
     ) -> LearnResult:
         """Learn edge policies for ``graph``. ``reuse``: already trained policies for some
         edges, which are re-evaluated from the new start distributions but not trained.
         ``on_edge(edge, policy)`` is called after each newly trained edge (to checkpoint it).
-        ``label`` names the call: its TensorBoard logs go to ``log_dir/label``."""
+        ``label`` names the call: its TensorBoard logs go to ``log_dir/label``. ``executor``
+        trains the edges that are independent of each other at once (DiRL: a vertex's
+        out-edges), with the same results."""
         cfg = self.config if seed is None else self.config.replace(seed=seed)
         if label and cfg.log_dir is not None:
             cfg = cfg.replace(log_dir=f"{cfg.log_dir}/{label}")
@@ -51,6 +54,7 @@ class Learner(ABC):
                 )
         session = Session(self.name, graph, factory, cfg)
         session.on_edge = on_edge
+        session.executor = executor
         self._run(session, dict(reuse or {}))
         return session.result()
 

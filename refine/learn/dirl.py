@@ -37,13 +37,13 @@ class DiRL(Learner):
                 session.set_starts(u, session.rollouts[parent[u]].reached_states, parent[u])
             if u in g.finals:
                 break
-            for v in sorted(g.successors(u)):
-                if v in finished:
-                    continue
-                e = (u, v)
+            edges = [(u, v) for v in sorted(g.successors(u)) if v not in finished]
+            session.train_ahead([e for e in edges if e not in reuse])
+            for e in edges:
+                v = e[1]
                 if e in reuse:
                     session.reuse(e, reuse[e])
-                else:
+                elif e not in session.done:
                     session.train(e)
                 ro = session.final_eval(e)
                 if ro.successes == 0:

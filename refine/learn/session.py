@@ -24,7 +24,6 @@ from refine.learn.callbacks import (
     TensorBoardChecks,
     TrainCallback,
     most_timesteps,
-    stopping_rules,
 )
 from refine.learn.config import LearnConfig
 from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
@@ -34,7 +33,15 @@ from refine.learn.ppo import set_threads
 from refine.learn.result import LearnResult, best_path, edge_seed
 from refine.learn.rollouts import EdgeRollouts
 from refine.learn.task import EdgeTask
-from refine.learn.trainer import EdgeTrainer, TrainedEdge, finish
+from refine.learn.trainer import (
+    EdgeTrainer,
+    TrainedEdge,
+    best_of_restarts,
+    edge_tensorboard,
+    finish,
+    train_edge_job,
+)
+from refine.parallel.base import Executor, Job, JobFailed, Shared
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey
 
@@ -82,6 +89,10 @@ class Session:
         self._sb3_loggers: list[Any] = []
         self._loggers: dict[EdgeKey, CallbackList] = {}
         self._bars: dict[EdgeKey, Any] = {}
+        #: trains the edges of one DiRL frontier at once (None: here, one after another)
+        self.executor: Executor | None = None
+        #: edges trained by jobs, waiting for final_eval to book them
+        self.done: dict[EdgeKey, TrainedEdge] = {}
 
     # ------------------------------------------------------------------ starts
     def set_starts(
@@ -188,25 +199,31 @@ class Session:
         return check.p_hat
 
     def train(self, edge: EdgeKey) -> EdgePolicy:
-        """Train ``edge`` from its source's start pool until a stopping rule fires; an edge
-        that reached its target but not ``stop_at`` is trained again from other seeds, up to
-        ``restarts`` times, and the attempt with the best check is kept (PPO's outcome on one
-        edge varies widely between seeds)."""
+        """Train ``edge`` from its source's start pool until a stopping rule fires, with
+        restarts (:func:`~refine.learn.trainer.best_of_restarts`)."""
         tr, log = self.trainer(edge), self._logger(edge)
         before = tr.timesteps
-        tr.train(CallbackList([*stopping_rules(self.config), *log.callbacks]))
-        stop = 1.0 if self.config.stop_at is None else self.config.stop_at
-        for attempt in range(1, self.config.restarts + 1):
-            if tr.best >= stop or tr.best == 0.0:
-                break
-            fresh = EdgeTrainer(self.job(edge), self.factory, attempt)
-            fresh.train(CallbackList([*stopping_rules(self.config), Progress(self._bar(edge))]))
-            keep, drop = (fresh, tr) if fresh.best > tr.best else (tr, fresh)
-            keep.absorb(drop)
-            tr = self.trainers[edge] = keep
-            self.policies[edge] = tr.policy
+        tr = best_of_restarts(tr, log.callbacks, lambda: [Progress(self._bar(edge))])
+        self.trainers[edge] = tr
+        self.policies[edge] = tr.policy
         self._count(edge, tr, tr.timesteps - before)
         return tr.policy
+
+    def train_ahead(self, edges: list[EdgeKey]) -> None:
+        """With an executor, train ``edges`` (independent: they start from their sources' pools)
+        as jobs at once; :meth:`final_eval` books each as if it had been trained just before
+        (without one, nothing: each edge is trained by :meth:`train` in its turn)."""
+        if self.executor is None or len(edges) < 2:
+            return
+        jobs = [
+            Job(f"{a}->{b}", train_edge_job, (self.job((a, b)), Shared(self.factory), self._tb_dir))
+            for a, b in edges
+        ]
+        for e, done in zip(edges, self.executor.map(jobs), strict=True):
+            if isinstance(done, JobFailed):
+                raise LearnError(f"training edge {e[0]} -> {e[1]} failed: {done}")
+            self.done[e] = done
+            self.policies[e] = done.policy
 
     def _count(self, edge: EdgeKey, tr: EdgeTrainer, done: int) -> None:
         self.timesteps[edge] = tr.timesteps
@@ -217,8 +234,11 @@ class Session:
         return self.trainers[edge].never_reached()
 
     def final_eval(self, edge: EdgeKey) -> EdgeRollouts:
-        """The reported ``n_eval`` estimate of ``edge`` (trained or reused)."""
-        if edge in self.trainers:
+        """The reported ``n_eval`` estimate of ``edge`` (trained here, by a job, or reused)."""
+        if edge in self.done:
+            done = self.done.pop(edge)
+            self.global_steps += done.timesteps
+        elif edge in self.trainers:
             done = finish(self.trainers.pop(edge))
         else:
             done = self._evaluate_reused(edge)
@@ -292,18 +312,17 @@ class Session:
         self._bars[edge] = bar
         return bar
 
-    def _edge_writer(self, edge: EdgeKey, trainer: EdgeTrainer) -> Any:
-        """The edge's TensorBoard sub-run: SB3's own logger writes its ``train/*``, ``time/*``
-        (and ``rollout/*``) metrics there, and the edge's checks and estimate go to the same
-        writer."""
-        from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat
+    @property
+    def _tb_dir(self) -> str | None:
+        return self.config.log_dir
 
-        fmt = TensorBoardOutputFormat(f"{self.config.log_dir}/{edge_tag(edge)}")
-        logger = Logger(folder=None, output_formats=[fmt])
-        trainer.policy.model.set_logger(logger)
+    def _edge_writer(self, edge: EdgeKey, trainer: EdgeTrainer) -> Any:
+        """The edge's TensorBoard sub-run (:func:`~refine.learn.trainer.edge_tensorboard`)."""
+        assert self.config.log_dir is not None
+        writer, logger = edge_tensorboard(self.config.log_dir, edge, trainer)
         self._sb3_loggers.append(logger)
-        self._writers[edge_tag(edge)] = fmt.writer
-        return fmt.writer
+        self._writers[edge_tag(edge)] = writer
+        return writer
 
     def writer(self, name: str) -> Any:
         """The TensorBoard writer of sub-run ``name`` under ``log_dir``."""

@@ -11,18 +11,26 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from envs.edge import EdgeEnvFactory
 from envs.types import BoolArray, FloatArray, TaskFn
-from refine.learn.callbacks import CallbackList, Check, TrainCallback, stopping_rules
+from refine.learn.callbacks import (
+    CallbackList,
+    Check,
+    TensorBoardChecks,
+    TrainCallback,
+    stopping_rules,
+)
 from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
-from refine.learn.policy import EdgePolicy
+from refine.learn.policy import EdgePolicy, edge_tag
 from refine.learn.ppo import ObsScaler, ScaledVecEnv, make_ppo
 from refine.learn.rollouts import EdgeRollouts
 from refine.learn.seeding import RngStreams
+from spectrl.graph import EdgeKey
 
 
 class EdgeTrainer:
@@ -141,14 +149,62 @@ class TrainedEdge:
     train_hits: int
 
 
+def best_of_restarts(
+    trainer: EdgeTrainer,
+    callbacks: list[TrainCallback],
+    fresh: Callable[[], list[TrainCallback]] = list,
+) -> EdgeTrainer:
+    """Train ``trainer`` until a stopping rule fires (``callbacks``: logging, progress); an edge
+    that reached its target but not ``stop_at`` is trained again from other seeds, up to
+    ``restarts`` times (``fresh()``: their callbacks), and the attempt with the best check is
+    returned, charged with the work of the others (PPO's outcome on one edge varies widely
+    between seeds)."""
+    cfg = trainer.job.config
+    trainer.train(CallbackList([*stopping_rules(cfg), *callbacks]))
+    stop = 1.0 if cfg.stop_at is None else cfg.stop_at
+    for attempt in range(1, cfg.restarts + 1):
+        if trainer.best >= stop or trainer.best == 0.0:
+            break
+        other = EdgeTrainer(trainer.job, trainer.factory, attempt)
+        other.train(CallbackList([*stopping_rules(cfg), *fresh()]))
+        keep, drop = (other, trainer) if other.best > trainer.best else (trainer, other)
+        keep.absorb(drop)
+        trainer = keep
+    return trainer
+
+
 def train_edge(
     job: EdgeJob, factory: EdgeEnvFactory, callbacks: list[TrainCallback] | None = None
 ) -> TrainedEdge:
-    """Train ``job``'s edge under its configuration's stopping rules (plus ``callbacks``:
-    logging, progress), then estimate it from ``n_eval`` rollouts."""
+    """Train ``job``'s edge as :meth:`Session.train <refine.learn.session.Session.train>` does
+    (stopping rules, restarts, plus ``callbacks``), then estimate it from ``n_eval`` rollouts."""
+    return finish(best_of_restarts(EdgeTrainer(job, factory), list(callbacks or [])))
+
+
+def train_edge_job(job: EdgeJob, factory: EdgeEnvFactory, log_dir: str | None) -> TrainedEdge:
+    """:func:`train_edge` in a worker, with the edge's TensorBoard sub-run under ``log_dir``."""
     trainer = EdgeTrainer(job, factory)
-    trainer.train(CallbackList([*stopping_rules(job.config), *(callbacks or [])]))
-    return finish(trainer)
+    if log_dir is None:
+        return finish(best_of_restarts(trainer, []))
+    writer, logger = edge_tensorboard(log_dir, job.edge, trainer)
+    try:
+        done = finish(best_of_restarts(trainer, [TensorBoardChecks(writer)]))
+        writer.add_scalar("edge/success", done.rollouts.p_hat, done.timesteps)
+        return done
+    finally:
+        writer.flush()
+        logger.close()
+
+
+def edge_tensorboard(log_dir: str, edge: EdgeKey, trainer: EdgeTrainer) -> tuple[Any, Any]:
+    """The edge's TensorBoard sub-run: SB3's own logger writes its ``train/*``, ``time/*`` (and
+    ``rollout/*``) metrics there, and the edge's checks and estimate go to the same writer."""
+    from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat
+
+    fmt = TensorBoardOutputFormat(f"{log_dir}/{edge_tag(edge)}")
+    logger = Logger(folder=None, output_formats=[fmt])
+    trainer.policy.model.set_logger(logger)
+    return fmt.writer, logger
 
 
 def finish(trainer: EdgeTrainer) -> TrainedEdge:
