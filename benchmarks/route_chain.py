@@ -1,9 +1,11 @@
 """RouteRefine on its own: explore one blocking edge of hundred, place the waypoints, learn the
 chain of hops with DiRL, report every hop's estimate and the chain's end-to-end success.
 
-Run: ``python benchmarks/route_chain.py [--seed S] [--edge M1,M3] [--room 5,1]``. The edge's
-start states are drawn uniformly from one room of its source (``--room``), as if the edge into
-the source had arrived there. Results: ``benchmarks/results/route_chain.json`` (one row per
+Run: ``python benchmarks/route_chain.py [--seed S] [--edge M1,M3] [--room 5,1[;6,1...]]``. The
+edge's start states are drawn uniformly from the named rooms of its source (``--room``, one or
+several separated by ``;``), as if the edge into the source had arrived there; several rooms
+make the first hop leave a multi-room source. ``--label`` names the row (e.g. the placement
+version measured). Results: ``benchmarks/results/route_chain.json`` (one row per
 run, with the load average: the machine is shared).
 """
 
@@ -24,7 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def run(edge: tuple[str, str], room: tuple[int, int], seed: int, timesteps: int) -> dict[str, Any]:
+def run(
+    edge: tuple[str, str], rooms: list[tuple[int, int]], seed: int, timesteps: int
+) -> dict[str, Any]:
     import envs
     from envs.scenarios import spec_for
     from refine.explore import ExploreConfig, explore, place_waypoints, shortcut
@@ -35,20 +39,28 @@ def run(edge: tuple[str, str], room: tuple[int, int], seed: int, timesteps: int)
     from spectrl.regions import Region
 
     g = spec_for("hundred").compile()
-    lo, hi = np.array(room) * 10.0 + 1.0, np.array(room) * 10.0 + 7.0
-    src = Region.box([Fraction(int(v)) for v in lo], [Fraction(int(v)) for v in hi])
+    boxes = [(np.array(r) * 10.0 + 1.0, np.array(r) * 10.0 + 7.0) for r in rooms]
+    src = Region.boxes(
+        ([Fraction(int(v)) for v in lo], [Fraction(int(v)) for v in hi]) for lo, hi in boxes
+    )
     f = envs.edge_env_factory("hundred", initial=src)
     task = EdgeTask.from_graph(g, edge, f.bounds, shaping="region")
     rng = np.random.default_rng(seed)
-    starts = rng.uniform(lo, hi, size=(50, 2))
+    which = rng.integers(len(boxes), size=50)
+    starts = np.array([rng.uniform(*boxes[k]) for k in which])
     cfg = ExploreConfig()
     t0 = time.perf_counter()
     route = explore(f, task, [s[None] for s in starts], cfg, seed)
     assert route is not None, "exploration found no route"
     path = shortcut(route, task)
     half = route.archive.size * cfg.width
-    wps = place_waypoints(route, path, cfg.max_hop, half, starts)
-    cand = route_refine(g, edge, wps, half)
+    try:
+        hops = place_waypoints(route, path, cfg.max_hop, half, starts, task)
+    except TypeError:  # an older placement, without the task
+        hops = place_waypoints(route, path, cfg.max_hop, half, starts)
+    # an older placement returns the points alone, every box ``half`` wide
+    wps, halves = (hops, half) if isinstance(hops, np.ndarray) else (hops.points, hops.half)
+    cand = route_refine(g, edge, wps, halves)
     assert isinstance(cand, Candidate)
     explore_s = time.perf_counter() - t0
     chain = [e for e in cand.route]
@@ -64,11 +76,13 @@ def run(edge: tuple[str, str], room: tuple[int, int], seed: int, timesteps: int)
     res = learn(sub, f, "dirl", conf)
     return {
         "edge": list(edge),
-        "room": list(room),
+        "rooms": [list(r) for r in rooms],
         "seed": seed,
         "timesteps_per_edge": timesteps,
         "exploration_steps": route.steps,
         "waypoints": np.round(wps, 2).tolist(),
+        "half_widths": np.round(np.broadcast_to(halves, wps.shape), 3).tolist(),
+        "hop_sight": None if isinstance(hops, np.ndarray) else list(hops.seen),
         "hops": [
             [a, b, None if (a, b) not in res.rollouts else round(res.rollouts[(a, b)].p_hat, 3)]
             for a, b in chain
@@ -88,11 +102,12 @@ def main() -> None:
     ap.add_argument("--edge", default="M1,M3")
     ap.add_argument("--room", default="5,1")
     ap.add_argument("--timesteps", type=int, default=80_000)
+    ap.add_argument("--label", default="")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/route_chain.json")
     a = ap.parse_args()
     u, v = a.edge.split(",")
-    i, j = (int(x) for x in a.room.split(","))
-    row = run((u, v), (i, j), a.seed, a.timesteps)
+    rooms = [(int(r.split(",")[0]), int(r.split(",")[1])) for r in a.room.split(";")]
+    row = {"label": a.label, **run((u, v), rooms, a.seed, a.timesteps)}
     print(json.dumps(row), flush=True)
     doc = json.loads(a.out.read_text()) if a.out.exists() else {"rows": []}
     doc["rows"].append(row)

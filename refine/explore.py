@@ -27,11 +27,8 @@ from envs.edge import EdgeEnvFactory, replays
 from envs.types import FloatArray
 from refine.learn.task import EdgeTask
 from refine.procedures import CannotRefine, Outcome, route_refine
+from refine.waypoints import FINE, Cell, Hops, Sight, plan, spread
 from spectrl.graph import AbstractGraph, EdgeKey
-
-Cell = tuple[int, ...]
-#: the occupancy grid that tests straight hops is this many times finer than the archive's
-FINE = 4
 
 
 @dataclass(frozen=True)
@@ -39,7 +36,10 @@ class ExploreConfig:
     """``steps``: the most environment steps one search may take; ``batch`` runs per round,
     each ``walk`` steps from its chosen cell; ``resolution`` cells per coordinate across the
     bounds; an action is kept for the next step with probability ``persist``. Waypoints are
-    at most ``max_hop`` route cells apart, each a box ``width`` cells either side."""
+    at most ``max_hop`` route cells apart, each a box ``width`` cells either side. Once a
+    route is found, ``polish`` more rounds walk from its cells: the search stops at the first
+    run into the target, so the route's last stretch is explored along that one run only,
+    and sight needs the space around it."""
 
     steps: int = 1_000_000
     batch: int = 256
@@ -48,37 +48,7 @@ class ExploreConfig:
     persist: float = 0.8
     max_hop: int = 32
     width: float = 1.0
-
-
-@dataclass(frozen=True)
-class Sight:
-    """Explored space: the fine cells some explored safe state lies in, with the holes that
-    sparse exploration leaves closed (a cell most of whose neighbours are explored counts as
-    explored). A wall a few fine cells thick is never explored, and closing a hole widens the
-    space by at most one fine cell at a wall's corner, so a straight line that is explored
-    throughout runs through free space."""
-
-    seen: frozenset[Cell]
-    lo: FloatArray
-    fine: FloatArray
-
-    @property
-    def step(self) -> float:
-        return 0.5 * float(np.min(self.fine))
-
-    def explored(self, X: FloatArray) -> bool:
-        idx = np.floor((np.asarray(X, np.float64) - self.lo) / self.fine).astype(np.int64)
-        return all(self._cell(tuple(r)) for r in idx.tolist())
-
-    def _cell(self, c: Cell) -> bool:
-        if c in self.seen:
-            return True
-        near = [tuple(x + d for x, d in zip(c, o, strict=True)) for o in _offsets(len(c))]
-        return 2 * sum(n in self.seen for n in near) > len(near)
-
-
-def _offsets(dim: int) -> list[tuple[int, ...]]:
-    return [o for o in itertools.product((-1, 0, 1), repeat=dim) if any(o)]
+    polish: int = 16
 
 
 @dataclass
@@ -215,6 +185,11 @@ def explore(
         found = _round(factory, task, archive, picked, config, rng)
         steps += config.batch * config.walk
         if found is not None:
+            cells = list(dict.fromkeys(c for c in archive.cells(found) if c in archive.rep))
+            for _ in range(config.polish):
+                picked = [cells[int(k)] for k in rng.integers(len(cells), size=config.batch)]
+                _round(factory, task, archive, picked, config, rng, stop=False)
+                steps += config.batch * config.walk
             return Route(found, archive, steps)
     return None
 
@@ -226,8 +201,10 @@ def _round(
     picked: list[Cell],
     config: ExploreConfig,
     rng: np.random.Generator,
+    stop: bool = True,
 ) -> FloatArray | None:
-    """One batch of walks from the picked cells; the route into the target if one got there."""
+    """One batch of walks from the picked cells; the route into the target if one got there
+    (unless ``stop`` is false: then the walks only explore, into the target too)."""
     starts = np.array([archive.rep[c] for c in picked])
     n = len(picked)
     venv = factory.make(
@@ -255,7 +232,7 @@ def _round(
             alive &= task.safe.contains(X) | task.target.contains(X)
             archive.visit(X[alive])
             hit = alive & task.target.contains(X)
-            if hit.any():
+            if stop and hit.any():
                 j = int(np.flatnonzero(hit)[0])
                 tail = np.array([w[j] for w in walks[int(seg_start[j]) :]])
                 return np.concatenate([archive.route(origin[j]), tail[1:]])
@@ -311,77 +288,25 @@ def shortcut(route: Route, task: EdgeTask) -> FloatArray:
     return out
 
 
-def _sources(a: FloatArray, half: FloatArray) -> FloatArray:
-    """``a`` and the corners of the box ``a ± half`` (a hop's runs start anywhere in it)."""
-    dim = len(a)
-    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=dim))) * half
-    out: FloatArray = np.vstack([a[None, :], a + corners])
-    return out
-
-
-def _seen_by(sight: Sight, sources: FloatArray, b: FloatArray) -> int:
-    """How many of ``sources`` see ``b`` in a straight line over explored space."""
-    step = sight.step
-    count = 0
-    for src in sources:
-        n = int(np.ceil(np.linalg.norm(b - src) / step)) + 1
-        count += sight.explored(src + np.linspace(0.0, 1.0, n)[:, None] * (b - src))
-    return count
-
-
 def place_waypoints(
     route: Route,
     path: FloatArray,
     max_hop: int,
     half: FloatArray,
     starts: FloatArray | None = None,
-) -> FloatArray:
-    """Waypoints along ``path`` (a shortcut route of cell representatives). From each waypoint
-    the next one is the farthest later path point, at most ``max_hop`` points on, that the
-    whole box around it sees over explored space: a policy heading straight for the next
-    waypoint is then not stopped by a wall it cannot see. The first hop starts from the edge's
-    own start states (``starts``, default the route's first point), not from one point; where
-    no point is seen from all sources, the farthest one seen from the most. A waypoint always
-    lies outside the previous one's box, so no hop is empty. The path's last point (in the
-    target) is not a waypoint. ``(k, dim)``, possibly empty."""
-    out: list[FloatArray] = []
-    i, m = 0, len(path) - 1
-    sight = route.archive.sight()
-    sources = path[:1] if starts is None or len(starts) == 0 else _spread(starts, 32)
-    while True:
-        ahead = [
-            k
-            for k in range(i + 1, min(m, i + max_hop) + 1)
-            if k == m or np.any(np.abs(path[k] - path[i]) > half)
-        ]
-        if not ahead:
-            break
-        seen = [_seen_by(sight, sources, path[k]) for k in ahead]
-        most = max(seen)
-        j = next(k for k, c in zip(reversed(ahead), reversed(seen), strict=True) if c == most)
-        if most == 0:
-            j = ahead[0]
-        if j >= m:
-            break
-        out.append(path[j])
-        # runs of the next hop start in the free part of the waypoint's box only
-        i, sources = j, np.array([p for p in _sources(path[j], half) if sight.explored(p[None])])
-    return np.array(out, dtype=np.float64).reshape(len(out), path.shape[1])
-
-
-def _spread(X: FloatArray, n: int) -> FloatArray:
-    """At most ``n`` of the points ``X``, spread out (farthest-point order from the first)."""
-    X = np.unique(np.asarray(X, np.float64), axis=0)
-    if len(X) <= n:
-        return X
-    pick = [0]
-    d = np.linalg.norm(X - X[0], axis=1)
-    while len(pick) < n:
-        k = int(np.argmax(d))
-        pick.append(k)
-        d = np.minimum(d, np.linalg.norm(X - X[k], axis=1))
-    out: FloatArray = X[pick]
-    return out
+    task: EdgeTask | None = None,
+) -> Hops:
+    """Waypoint boxes along ``path`` (a shortcut route of cell representatives) such that every
+    state a hop can start from sees the hop's target point in a straight line over explored
+    space, so a policy heading straight for it is not stopped by a wall it cannot see
+    (:func:`refine.waypoints.plan`). The first hop starts from the edge's own start states
+    (``starts``, at most 32 of them spread out; default the route's first point), a later hop
+    from the free part of the previous box. The path's last point (in the target) is not a
+    waypoint; the last hop needs sight only up to ``task``'s target, which its runs never
+    explore (they end on entering it)."""
+    sources = path[:1] if starts is None or len(starts) == 0 else spread(starts, 32)
+    goal = None if task is None else task.target.contains
+    return plan(route.archive.sight(), path, max_hop, half, sources, goal)
 
 
 def explore_refine(
@@ -410,12 +335,14 @@ def explore_refine(
     path = shortcut(route, task)
     half = route.archive.size * config.width
     starts = np.array([np.asarray(z, np.float64)[0] for z in trajectories])
-    wps = place_waypoints(route, path, config.max_hop, half, starts)
+    hops = place_waypoints(route, path, config.max_hop, half, starts, task)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     details = {
         "exploration_steps": route.steps,
         "cells": len(route.archive.rep),
         "route_length": round(length, 2),
-        "waypoints": [[round(float(v), 3) for v in w] for w in wps],
+        "waypoints": [[round(float(v), 3) for v in w] for w in hops.points],
+        "half_widths": [[round(float(v), 3) for v in w] for w in hops.half],
+        "hop_sight": list(hops.seen),
     }
-    return route_refine(g, e, wps, half, details)
+    return route_refine(g, e, hops.points, hops.half, details)

@@ -373,25 +373,22 @@ def route_refine(
     details: dict[str, Any] | None = None,
 ) -> Outcome:
     """A chain of waypoints ``u → w1 → … → wk → u'`` (AddRefine applied ``k`` times): each
-    ``β(wi) = β(e) ∩ box(waypoint i ± half_width)``, every new edge with safe set ``β(e)``,
+    ``β(wi) = β(e) ∩ box(waypoint i ± half_width)`` (one half-width for all, or one row per
+    waypoint), every new edge with safe set ``β(e)``,
     every ``wi`` unmapped; ``e`` itself is removed. For an edge no run has traversed, the
     waypoints come from an explored route (:mod:`refine.explore`), not from the rollouts."""
     u, v = e
     pts = np.asarray(waypoints, dtype=np.float64).reshape(-1, g.dim)
     if len(pts) == 0:
         return CannotRefine("route_refine", e, "the explored route needs no waypoint")
+    halves = np.broadcast_to(np.asarray(half_width, dtype=np.float64), pts.shape)
     safe = g.edges[e]
     V = dict(g.vertices)
     h: dict[str, str | None] = {x: x for x in g.vertices}
     chain = [u]
-    for i, c in enumerate(pts):
+    for i, (c, r) in enumerate(zip(pts, halves, strict=True)):
         w = g.replace(vertices=V).fresh_name(f"{u}~{v}.{i + 1}")
-        lo = [
-            Fraction(round(float(x - r) * 1000), 1000) for x, r in zip(c, half_width, strict=True)
-        ]
-        hi = [
-            Fraction(round(float(x + r) * 1000), 1000) for x, r in zip(c, half_width, strict=True)
-        ]
+        lo, hi = _grid(c - r), _grid(c + r)
         V[w] = _stack(safe, Polytope.box(lo, hi))
         h[w] = None
         chain.append(w)

@@ -10,7 +10,6 @@ from envs.gym_replay import GymReplayFactory
 from envs.scenarios import spec_for
 from refine.explore import (
     ExploreConfig,
-    _seen_by,
     explore,
     explore_refine,
     place_waypoints,
@@ -18,6 +17,7 @@ from refine.explore import (
 )
 from refine.learn import EdgeTask
 from refine.procedures import Candidate, CannotRefine
+from refine.waypoints import seen_by
 from verify import decide_subset
 from verify.witness import verify_step
 
@@ -47,7 +47,8 @@ def test_exploration_finds_a_route_through_the_staircase() -> None:
     # the staircase turns at every door: a straight line cannot go from START to GOAL
     assert len(wps) >= 2
     # the first hop starts anywhere in START: every start state sees the first waypoint
-    assert _seen_by(route.archive.sight(), starts, wps[0]) == len(starts)
+    assert seen_by(route.archive.sight(), starts, wps.points[0]) == len(starts)
+    assert wps.half.shape == wps.points.shape and len(wps.seen) == len(wps) + 1
     again = explore(f, task, trajs, SMALL, seed=0)
     assert again is not None and np.array_equal(again.states, route.states)  # seeded
 

@@ -1,0 +1,250 @@
+"""Where RouteRefine puts its waypoints on an explored route (:mod:`refine.explore`): explored
+space as an occupancy grid, straight-line sight over it, and the choice of waypoint boxes as a
+shortest path over the route's points.
+
+Nothing here knows the layout: explored space is the set of fine cells that some safe state of
+the search lay in, and a hop is good when every state its runs can start from sees the hop's
+target point in a straight line over explored space. The boxes are only proposals: the chain
+they give is verified like any refinement (:func:`refine.procedures.route_refine`).
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from envs.types import FloatArray
+
+Cell = tuple[int, ...]
+#: the occupancy grid that tests straight hops is this many times finer than the archive's
+FINE = 4
+#: a dense occupancy grid is built when it has at most this many cells (else a set lookup)
+DENSE_CELLS = 20_000_000
+#: the cost of a hop whose target no source sees, in hops (a hop seen by all costs 1)
+UNSEEN = 50.0
+#: waypoint boxes tried, as fractions of the configured half-width (the first is preferred)
+SIZES = (1.0, 0.5)
+
+
+def _offsets(dim: int) -> list[tuple[int, ...]]:
+    return [o for o in itertools.product((-1, 0, 1), repeat=dim) if any(o)]
+
+
+@dataclass(frozen=True)
+class Sight:
+    """Explored space: the fine cells some explored safe state lies in, with the holes that
+    sparse exploration leaves closed (a cell most of whose neighbours are explored counts as
+    explored). A wall a few fine cells thick is never explored, and closing a hole widens the
+    space by at most one fine cell at a wall's corner, so a straight line that is explored
+    throughout runs through free space."""
+
+    seen: frozenset[Cell]
+    lo: FloatArray
+    fine: FloatArray
+
+    @property
+    def step(self) -> float:
+        return 0.5 * float(np.min(self.fine))
+
+    def explored(self, X: FloatArray) -> bool:
+        return bool(self.inside(np.asarray(X, np.float64).reshape(-1, len(self.lo))).all())
+
+    def inside(self, X: FloatArray) -> np.ndarray:
+        """Per point of ``X`` (n, dim): whether it lies in explored space."""
+        idx = np.floor((np.asarray(X, np.float64) - self.lo) / self.fine).astype(np.int64)
+        grid = _dense(self)
+        if grid is None:
+            return np.array([self._cell(tuple(r)) for r in idx.tolist()], dtype=bool)
+        base, closed = grid
+        rel = idx - base
+        ok = np.all((rel >= 0) & (rel < np.array(closed.shape)), axis=1)
+        out = np.zeros(len(idx), dtype=bool)
+        out[ok] = closed[tuple(rel[ok].T)]
+        return out
+
+    def _cell(self, c: Cell) -> bool:
+        if c in self.seen:
+            return True
+        near = [tuple(x + d for x, d in zip(c, o, strict=True)) for o in _offsets(len(c))]
+        return 2 * sum(n in self.seen for n in near) > len(near)
+
+
+_GRIDS: dict[int, tuple[Sight, tuple[np.ndarray, np.ndarray] | None]] = {}
+
+
+def _dense(sight: Sight) -> tuple[np.ndarray, np.ndarray] | None:
+    """The closed occupancy grid of ``sight`` (its first cell index and the boolean grid), the
+    same cells as :meth:`Sight._cell` decides one by one; None when it would be too large."""
+    hit = _GRIDS.get(id(sight))
+    if hit is not None and hit[0] is sight:
+        return hit[1]
+    out: tuple[np.ndarray, np.ndarray] | None = None
+    if sight.seen:
+        idx = np.array(sorted(sight.seen), dtype=np.int64)
+        base = idx.min(axis=0) - 2
+        shape = idx.max(axis=0) + 3 - base
+        if int(np.prod(shape.astype(np.float64))) <= DENSE_CELLS:
+            grid = np.zeros(tuple(int(s) for s in shape), dtype=bool)
+            grid[tuple((idx - base).T)] = True
+            offs = _offsets(len(base))
+            # the grid has two empty cells on every side, so a roll only brings in empty cells
+            count = sum(
+                np.roll(grid, o, axis=tuple(range(len(base)))).astype(np.int16) for o in offs
+            )
+            out = (base, grid | (2 * np.asarray(count) > len(offs)))
+    _GRIDS.clear()
+    _GRIDS[id(sight)] = (sight, out)
+    return out
+
+
+def seen_by(sight: Sight, sources: FloatArray, b: FloatArray) -> int:
+    """How many of ``sources`` see ``b`` in a straight line over explored space."""
+    return int(_seen_many(sight, np.asarray(sources, np.float64), np.asarray(b)[None])[0])
+
+
+Goal = Callable[[FloatArray], np.ndarray]
+
+
+def _seen_many(
+    sight: Sight,
+    sources: FloatArray,
+    targets: FloatArray,
+    box: FloatArray | None = None,
+    goal: Goal | None = None,
+) -> np.ndarray:
+    """For each of ``targets`` (t, dim), how many of ``sources`` (s, dim) see it. A hop's run
+    ends where it enters its target, so the part of a line inside the target's box (``box``,
+    half-widths (t, dim)) or, for a target whose box row is NaN, inside ``goal`` (the edge's
+    target region, which its runs never explore) need not be explored."""
+    if len(sources) == 0 or len(targets) == 0:
+        return np.zeros(len(targets), dtype=np.int64)
+    src = np.repeat(sources, len(targets), axis=0)
+    dst = np.tile(targets, (len(sources), 1))
+    n = np.ceil(np.linalg.norm(dst - src, axis=1) / sight.step).astype(np.int64) + 1
+    line = np.repeat(np.arange(len(src)), n)
+    frac = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+    frac = frac / np.maximum(np.repeat(n, n) - 1, 1)
+    pts = src[line] + frac[:, None] * (dst - src)[line]
+    free = sight.inside(pts)
+    if box is not None:
+        hb = np.tile(np.asarray(box, np.float64), (len(sources), 1))[line]
+        end = np.isnan(hb[:, 0])
+        free |= ~end & np.all(np.abs(pts - dst[line]) <= np.nan_to_num(hb), axis=1)
+        if goal is not None and end.any():
+            free[end] |= np.asarray(goal(pts[end]), dtype=bool)
+    clear = np.bincount(line[~free], minlength=len(src)) == 0
+    return clear.reshape(len(sources), len(targets)).sum(axis=0)
+
+
+def box_sources(sight: Sight, a: FloatArray, half: FloatArray) -> FloatArray:
+    """The explored points of a lattice over the box ``a ± half`` (5 per coordinate in up to two
+    dimensions, else 3): the free part of the box, where a hop's runs can start."""
+    dim = len(a)
+    ticks = np.linspace(-1.0, 1.0, 5 if dim <= 2 else 3)
+    pts = a + np.array(list(itertools.product(ticks, repeat=dim))) * half
+    out: FloatArray = pts[sight.inside(pts)]
+    return out if len(out) else np.asarray(a, np.float64)[None]
+
+
+@dataclass(frozen=True)
+class Hops:
+    """Waypoints ``points`` (k, dim) with box half-widths ``half`` (k, dim), and for each of the
+    k + 1 hops the share of its sources that see its target point."""
+
+    points: FloatArray
+    half: FloatArray
+    seen: tuple[float, ...]
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def plan(
+    sight: Sight,
+    path: FloatArray,
+    max_hop: int,
+    half: FloatArray,
+    starts: FloatArray,
+    goal: Goal | None = None,
+) -> Hops:
+    """The waypoint boxes along ``path`` that make the cheapest chain: a hop costs 1, plus
+    ``UNSEEN`` times the share of its sources that do not see its target point up to its box
+    (the first hop's sources are ``starts``, a later hop's the free part of the previous box;
+    the last hop's target is the path's last point, up to the edge's target region ``goal``,
+    by default the point itself). A box is
+    centred on a path point, at most ``max_hop`` points past the previous one and outside its
+    box, and is one of ``SIZES`` times ``half`` wide: a smaller box keeps the next hop's runs
+    away from a wall corner that a larger one straddles. Dijkstra over (point, size)."""
+    m = len(path) - 1
+    start: tuple[int, int] = (0, -1)
+    best: dict[tuple[int, int], float] = {start: 0.0}
+    back: dict[tuple[int, int], tuple[tuple[int, int], float]] = {}
+    heap: list[tuple[float, tuple[int, int]]] = [(0.0, start)]
+    while heap:
+        d, node = heapq.heappop(heap)
+        if node[0] == m:
+            break
+        if d > best.get(node, np.inf):
+            continue
+        i, s = node
+        h = half * SIZES[max(s, 0)]
+        src = starts if s < 0 else box_sources(sight, path[i], h)
+        ahead = [
+            k
+            for k in range(i + 1, min(m, i + max_hop) + 1)
+            if k == m or np.any(np.abs(path[k] - path[i]) > h)
+        ] or [i + 1]
+        last = np.array([k == m for k in ahead])
+        for s2, size in enumerate(SIZES):
+            box = np.where(last[:, None], np.nan, half * size)
+            share = _seen_many(sight, src, path[ahead], box, goal) / len(src)
+            for k, sh in zip(ahead, share.tolist(), strict=True):
+                if k == m and s2 > 0:
+                    continue
+                nxt, nd = (k, s2 if k < m else 0), d + 1.0 + UNSEEN * (1.0 - sh) + 1e-3 * s2
+                if nd < best.get(nxt, np.inf):
+                    best[nxt], back[nxt] = nd, (node, sh)
+                    heapq.heappush(heap, (nd, nxt))
+    return _unwind(back, (m, 0), path, half)
+
+
+def _unwind(
+    back: dict[tuple[int, int], tuple[tuple[int, int], float]],
+    end: tuple[int, int],
+    path: FloatArray,
+    half: FloatArray,
+) -> Hops:
+    dim = path.shape[1]
+    if end not in back:  # the path is a single point: nothing to place
+        return Hops(np.zeros((0, dim)), np.zeros((0, dim)), ())
+    nodes, seen = [], []
+    node = end
+    while node in back:
+        prev, sh = back[node]
+        seen.append(sh)
+        node = prev
+        if node[1] >= 0:
+            nodes.append(node)
+    nodes.reverse()
+    pts = np.array([path[i] for i, _ in nodes], np.float64).reshape(len(nodes), dim)
+    halves = np.array([half * SIZES[s] for _, s in nodes], np.float64).reshape(len(nodes), dim)
+    return Hops(pts, halves, tuple(round(v, 3) for v in reversed(seen)))
+
+
+def spread(X: FloatArray, n: int) -> FloatArray:
+    """At most ``n`` of the points ``X``, spread out (farthest-point order from the first)."""
+    X = np.unique(np.asarray(X, np.float64), axis=0)
+    if len(X) <= n:
+        return X
+    pick = [0]
+    d = np.linalg.norm(X - X[0], axis=1)
+    while len(pick) < n:
+        k = int(np.argmax(d))
+        pick.append(k)
+        d = np.minimum(d, np.linalg.norm(X - X[k], axis=1))
+    out: FloatArray = X[pick]
+    return out

@@ -1,0 +1,86 @@
+"""Waypoint placement over explored space (refine.waypoints): the dense occupancy grid decides
+as the cell-by-cell rule does, every hop of a corridor's chain sees its target, the last hop
+needs sight only up to the target region, and boxes of different sizes give a verified chain."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from refine.procedures import Candidate, route_refine
+from refine.waypoints import Sight, plan, seen_by
+from spectrl.graph import AbstractGraph
+from spectrl.regions import Region
+from verify.witness import verify_step
+
+FINE = np.array([0.25, 0.25])
+
+
+def _sight(free: list[tuple[float, float, float, float]]) -> Sight:
+    """Explored space: the fine cells whose centres lie in one of the boxes (x0, x1, y0, y1)."""
+    cells = set()
+    for i, j in itertools.product(range(-4, 60), repeat=2):
+        x, y = (i + 0.5) * 0.25, (j + 0.5) * 0.25
+        if any(x0 <= x <= x1 and y0 <= y <= y1 for x0, x1, y0, y1 in free):
+            cells.add((i, j))
+    return Sight(frozenset(cells), np.zeros(2), FINE)
+
+
+# an L-shaped corridor two units wide: along y in [0, 2], then up x in [8, 10]
+L = [(0.0, 10.0, 0.0, 2.0), (8.0, 10.0, 0.0, 10.0)]
+
+
+def test_the_dense_grid_decides_as_the_cell_rule() -> None:
+    rng = np.random.default_rng(0)
+    cells = {tuple(c) for c in rng.integers(0, 30, size=(500, 2)).tolist()}
+    s = Sight(frozenset(cells), np.zeros(2), FINE)
+    X = rng.uniform(-1.0, 9.0, size=(3000, 2))
+    idx = np.floor(X / FINE).astype(int)
+    assert (s.inside(X) == np.array([s._cell(tuple(r)) for r in idx.tolist()])).all()
+
+
+def test_every_hop_round_a_corner_sees_its_target() -> None:
+    s = _sight(L)
+    path = np.array(
+        [[x, 1.0] for x in np.arange(0.5, 9.0, 0.5)] + [[9.0, y] for y in np.arange(1.5, 9.6, 0.5)]
+    )
+    starts = np.array([[0.5, 0.5], [0.5, 1.5], [1.5, 1.0]])
+    hops = plan(s, path, 32, np.array([0.5, 0.5]), starts)
+    assert len(hops) >= 1 and min(hops.seen) == 1.0
+    # the corner cannot be cut: no straight line from the start column to the top of the L
+    assert seen_by(s, starts, path[-1]) == 0
+    for a, b in itertools.pairwise([*hops.points, path[-1]]):
+        assert seen_by(s, a[None], b) == 1
+
+
+def test_the_last_hop_needs_sight_only_up_to_the_target() -> None:
+    # the target (x >= 6) is explored along the one run that entered it only: without the goal
+    # the far start states do not see the route's last point, with it they do
+    s = _sight([(0.0, 6.0, 0.0, 4.0), (6.0, 9.25, 1.75, 2.25)])
+    path = np.array([[x, 2.0] for x in [*np.arange(0.5, 6.0, 0.5), 6.5, 7.5, 8.5, 9.0]])
+    starts = np.array([[0.5, 0.3], [0.5, 3.7]])
+    blind = plan(s, path, 32, np.array([0.5, 0.5]), starts)
+    seen = plan(s, path, 32, np.array([0.5, 0.5]), starts, lambda X: X[:, 0] >= 6.0)
+    assert seen.seen == (1.0,) and len(seen) == 0
+    assert len(blind) >= 1
+
+
+def test_boxes_of_their_own_sizes_give_a_verified_chain() -> None:
+    g = AbstractGraph(
+        2,
+        {"A": Region.box([0, 0], [2, 2]), "B": Region.box([8, 8], [10, 10])},
+        {("A", "B"): Region.box([0, 0], [10, 10])},
+        "A",
+        frozenset({"B"}),
+    )
+    pts = np.array([[5.0, 1.0], [9.0, 5.0]])
+    halves = np.array([[1.0, 1.0], [0.5, 0.5]])
+    cand = route_refine(g, ("A", "B"), pts, halves)
+    assert isinstance(cand, Candidate)
+    w1, w2 = (w for w in cand.graph.vertices if w not in g.vertices)
+    assert cand.graph.vertices[w2].contains(np.array([[9.4, 5.4]]))[0]
+    assert not cand.graph.vertices[w2].contains(np.array([[9.7, 5.0]]))[0]
+    assert cand.graph.vertices[w1].contains(np.array([[5.9, 1.9]]))[0]
+    report = verify_step(g, cand.graph, cand.witness)
+    assert report.ok, report.failure
