@@ -83,6 +83,7 @@ def run(
         "waypoints": np.round(wps, 2).tolist(),
         "half_widths": np.round(np.broadcast_to(halves, wps.shape), 3).tolist(),
         "hop_sight": None if isinstance(hops, np.ndarray) else list(hops.seen),
+        "hop_room": None if isinstance(hops, np.ndarray) else list(hops.roomy),
         "hops": [
             [a, b, None if (a, b) not in res.rollouts else round(res.rollouts[(a, b)].p_hat, 3)]
             for a, b in chain

@@ -344,5 +344,6 @@ def explore_refine(
         "waypoints": [[round(float(v), 3) for v in w] for w in hops.points],
         "half_widths": [[round(float(v), 3) for v in w] for w in hops.half],
         "hop_sight": list(hops.seen),
+        "hop_room": list(hops.roomy),
     }
     return route_refine(g, e, hops.points, hops.half, details)

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from envs.types import FloatArray
 
@@ -25,7 +26,11 @@ FINE = 4
 #: a dense occupancy grid is built when it has at most this many cells (else a set lookup)
 DENSE_CELLS = 20_000_000
 #: the cost of a hop whose target no source sees, in hops (a hop seen by all costs 1)
-UNSEEN = 50.0
+UNSEEN = 10_000.0
+#: a line has room to spare this many fine cells from unexplored space, and a hop whose
+#: lines have none costs ``TIGHT`` hops more (runs that graze a door's corner fail)
+CLEAR = 3.0
+TIGHT = 25.0
 #: waypoint boxes tried, as fractions of the configured half-width (the first is preferred)
 SIZES = (1.0, 0.5)
 
@@ -59,12 +64,16 @@ class Sight:
         grid = _dense(self)
         if grid is None:
             return np.array([self._cell(tuple(r)) for r in idx.tolist()], dtype=bool)
-        base, closed = grid
-        rel = idx - base
-        ok = np.all((rel >= 0) & (rel < np.array(closed.shape)), axis=1)
-        out = np.zeros(len(idx), dtype=bool)
-        out[ok] = closed[tuple(rel[ok].T)]
-        return out
+        return grid.lookup(idx, grid.closed)
+
+    def clearance(self, X: FloatArray) -> np.ndarray:
+        """Per point of ``X``: its distance to unexplored space, in fine cells (0 outside
+        explored space; infinite when the grid is too large to hold, so nothing is tight)."""
+        grid = _dense(self)
+        if grid is None:
+            return np.full(len(X), np.inf)
+        idx = np.floor((np.asarray(X, np.float64) - self.lo) / self.fine).astype(np.int64)
+        return grid.lookup(idx, grid.clear)
 
     def _cell(self, c: Cell) -> bool:
         if c in self.seen:
@@ -73,16 +82,33 @@ class Sight:
         return 2 * sum(n in self.seen for n in near) > len(near)
 
 
-_GRIDS: dict[int, tuple[Sight, tuple[np.ndarray, np.ndarray] | None]] = {}
+@dataclass(frozen=True)
+class _Grid:
+    """A dense occupancy grid from cell index ``base``: explored cells and their distance to
+    the nearest unexplored one (Euclidean, in cells)."""
+
+    base: np.ndarray
+    closed: np.ndarray
+    clear: np.ndarray
+
+    def lookup(self, idx: np.ndarray, values: np.ndarray) -> np.ndarray:
+        rel = idx - self.base
+        ok = np.all((rel >= 0) & (rel < np.array(values.shape)), axis=1)
+        out = np.zeros(len(idx), dtype=values.dtype)
+        out[ok] = values[tuple(rel[ok].T)]
+        return out
 
 
-def _dense(sight: Sight) -> tuple[np.ndarray, np.ndarray] | None:
-    """The closed occupancy grid of ``sight`` (its first cell index and the boolean grid), the
-    same cells as :meth:`Sight._cell` decides one by one; None when it would be too large."""
+_GRIDS: dict[int, tuple[Sight, _Grid | None]] = {}
+
+
+def _dense(sight: Sight) -> _Grid | None:
+    """The closed occupancy grid of ``sight``, the same cells as :meth:`Sight._cell` decides
+    one by one; None when it would be too large."""
     hit = _GRIDS.get(id(sight))
     if hit is not None and hit[0] is sight:
         return hit[1]
-    out: tuple[np.ndarray, np.ndarray] | None = None
+    out: _Grid | None = None
     if sight.seen:
         idx = np.array(sorted(sight.seen), dtype=np.int64)
         base = idx.min(axis=0) - 2
@@ -95,7 +121,8 @@ def _dense(sight: Sight) -> tuple[np.ndarray, np.ndarray] | None:
             count = sum(
                 np.roll(grid, o, axis=tuple(range(len(base)))).astype(np.int16) for o in offs
             )
-            out = (base, grid | (2 * np.asarray(count) > len(offs)))
+            closed = grid | (2 * np.asarray(count) > len(offs))
+            out = _Grid(base, closed, distance_transform_edt(closed).astype(np.float32))
     _GRIDS.clear()
     _GRIDS[id(sight)] = (sight, out)
     return out
@@ -103,7 +130,7 @@ def _dense(sight: Sight) -> tuple[np.ndarray, np.ndarray] | None:
 
 def seen_by(sight: Sight, sources: FloatArray, b: FloatArray) -> int:
     """How many of ``sources`` see ``b`` in a straight line over explored space."""
-    return int(_seen_many(sight, np.asarray(sources, np.float64), np.asarray(b)[None])[0])
+    return int(_seen_many(sight, np.asarray(sources, np.float64), np.asarray(b)[None])[0][0])
 
 
 Goal = Callable[[FloatArray], np.ndarray]
@@ -115,13 +142,15 @@ def _seen_many(
     targets: FloatArray,
     box: FloatArray | None = None,
     goal: Goal | None = None,
-) -> np.ndarray:
-    """For each of ``targets`` (t, dim), how many of ``sources`` (s, dim) see it. A hop's run
-    ends where it enters its target, so the part of a line inside the target's box (``box``,
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each of ``targets`` (t, dim), how many of ``sources`` (s, dim) see it, and how many
+    of those with room to spare: ``CLEAR`` fine cells from unexplored space all along, past the
+    first ``CLEAR`` fine cells from the source (a run starts where it starts). A hop's run ends
+    where it enters its target, so the part of a line inside the target's box (``box``,
     half-widths (t, dim)) or, for a target whose box row is NaN, inside ``goal`` (the edge's
     target region, which its runs never explore) need not be explored."""
     if len(sources) == 0 or len(targets) == 0:
-        return np.zeros(len(targets), dtype=np.int64)
+        return np.zeros(len(targets), dtype=np.int64), np.zeros(len(targets), dtype=np.int64)
     src = np.repeat(sources, len(targets), axis=0)
     dst = np.tile(targets, (len(sources), 1))
     n = np.ceil(np.linalg.norm(dst - src, axis=1) / sight.step).astype(np.int64) + 1
@@ -129,15 +158,20 @@ def _seen_many(
     frac = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
     frac = frac / np.maximum(np.repeat(n, n) - 1, 1)
     pts = src[line] + frac[:, None] * (dst - src)[line]
-    free = sight.inside(pts)
+    done = np.zeros(len(pts), dtype=bool)
     if box is not None:
         hb = np.tile(np.asarray(box, np.float64), (len(sources), 1))[line]
         end = np.isnan(hb[:, 0])
-        free |= ~end & np.all(np.abs(pts - dst[line]) <= np.nan_to_num(hb), axis=1)
+        done = ~end & np.all(np.abs(pts - dst[line]) <= np.nan_to_num(hb), axis=1)
         if goal is not None and end.any():
-            free[end] |= np.asarray(goal(pts[end]), dtype=bool)
-    clear = np.bincount(line[~free], minlength=len(src)) == 0
-    return clear.reshape(len(sources), len(targets)).sum(axis=0)
+            done[end] |= np.asarray(goal(pts[end]), dtype=bool)
+    free = done | sight.inside(pts)
+    near = np.linalg.norm((pts - src[line]) / sight.fine, axis=1) < CLEAR
+    roomy = done | near | (sight.clearance(pts) >= CLEAR)
+    seen = np.bincount(line[~free], minlength=len(src)) == 0
+    spare = seen & (np.bincount(line[~roomy], minlength=len(src)) == 0)
+    shape = (len(sources), len(targets))
+    return seen.reshape(shape).sum(axis=0), spare.reshape(shape).sum(axis=0)
 
 
 def box_sources(sight: Sight, a: FloatArray, half: FloatArray) -> FloatArray:
@@ -153,11 +187,13 @@ def box_sources(sight: Sight, a: FloatArray, half: FloatArray) -> FloatArray:
 @dataclass(frozen=True)
 class Hops:
     """Waypoints ``points`` (k, dim) with box half-widths ``half`` (k, dim), and for each of the
-    k + 1 hops the share of its sources that see its target point."""
+    k + 1 hops the share of its sources that see its target point, and that see it with room
+    to spare (``roomy``)."""
 
     points: FloatArray
     half: FloatArray
     seen: tuple[float, ...]
+    roomy: tuple[float, ...]
 
     def __len__(self) -> int:
         return len(self.points)
@@ -178,11 +214,13 @@ def plan(
     by default the point itself). A box is
     centred on a path point, at most ``max_hop`` points past the previous one and outside its
     box, and is one of ``SIZES`` times ``half`` wide: a smaller box keeps the next hop's runs
-    away from a wall corner that a larger one straddles. Dijkstra over (point, size)."""
+    away from a wall corner that a larger one straddles. Dijkstra over (point, size), on the
+    path's points first moved to the most room nearby (:func:`centred`)."""
+    path = centred(sight, path)
     m = len(path) - 1
     start: tuple[int, int] = (0, -1)
     best: dict[tuple[int, int], float] = {start: 0.0}
-    back: dict[tuple[int, int], tuple[tuple[int, int], float]] = {}
+    back: dict[tuple[int, int], tuple[tuple[int, int], tuple[float, float]]] = {}
     heap: list[tuple[float, tuple[int, int]]] = [(0.0, start)]
     while heap:
         d, node = heapq.heappop(heap)
@@ -201,26 +239,47 @@ def plan(
         last = np.array([k == m for k in ahead])
         for s2, size in enumerate(SIZES):
             box = np.where(last[:, None], np.nan, half * size)
-            share = _seen_many(sight, src, path[ahead], box, goal) / len(src)
-            for k, sh in zip(ahead, share.tolist(), strict=True):
+            seen, spare = _seen_many(sight, src, path[ahead], box, goal)
+            cost = 1.0 + UNSEEN * (1.0 - seen / len(src)) + TIGHT * (1.0 - spare / len(src))
+            shares = zip((seen / len(src)).tolist(), (spare / len(src)).tolist(), strict=True)
+            for k, sh, c in zip(ahead, shares, cost.tolist(), strict=True):
                 if k == m and s2 > 0:
                     continue
-                nxt, nd = (k, s2 if k < m else 0), d + 1.0 + UNSEEN * (1.0 - sh) + 1e-3 * s2
+                nxt, nd = (k, s2 if k < m else 0), d + c + 1e-3 * s2
                 if nd < best.get(nxt, np.inf):
                     best[nxt], back[nxt] = nd, (node, sh)
                     heapq.heappush(heap, (nd, nxt))
     return _unwind(back, (m, 0), path, half)
 
 
+def centred(sight: Sight, path: FloatArray, reach: int = 2) -> FloatArray:
+    """``path`` with each point but the first and the last moved to the explored point of most
+    clearance at most ``reach`` fine cells away per coordinate (the nearest of equals): a
+    route's cell representatives lie wherever a random walk crossed the cell, often against a
+    door's frame; waypoints in a door's middle leave the runs room."""
+    path = np.asarray(path, np.float64).copy()
+    if len(path) <= 2:
+        return path
+    ticks = np.arange(-reach, reach + 1, dtype=np.float64)
+    offs = np.array(list(itertools.product(ticks, repeat=path.shape[1]))) * sight.fine
+    offs = offs[np.argsort(np.linalg.norm(offs, axis=1), kind="stable")]
+    for i in range(1, len(path) - 1):
+        cand = path[i] + offs
+        room = np.where(sight.inside(cand), sight.clearance(cand), -1.0)
+        if room.max() > room[0]:
+            path[i] = cand[int(np.argmax(room))]
+    return path
+
+
 def _unwind(
-    back: dict[tuple[int, int], tuple[tuple[int, int], float]],
+    back: dict[tuple[int, int], tuple[tuple[int, int], tuple[float, float]]],
     end: tuple[int, int],
     path: FloatArray,
     half: FloatArray,
 ) -> Hops:
     dim = path.shape[1]
     if end not in back:  # the path is a single point: nothing to place
-        return Hops(np.zeros((0, dim)), np.zeros((0, dim)), ())
+        return Hops(np.zeros((0, dim)), np.zeros((0, dim)), (), ())
     nodes, seen = [], []
     node = end
     while node in back:
@@ -232,7 +291,10 @@ def _unwind(
     nodes.reverse()
     pts = np.array([path[i] for i, _ in nodes], np.float64).reshape(len(nodes), dim)
     halves = np.array([half * SIZES[s] for _, s in nodes], np.float64).reshape(len(nodes), dim)
-    return Hops(pts, halves, tuple(round(v, 3) for v in reversed(seen)))
+    seen.reverse()
+    return Hops(
+        pts, halves, tuple(round(a, 3) for a, _ in seen), tuple(round(b, 3) for _, b in seen)
+    )
 
 
 def spread(X: FloatArray, n: int) -> FloatArray:

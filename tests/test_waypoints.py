@@ -56,14 +56,14 @@ def test_every_hop_round_a_corner_sees_its_target() -> None:
 
 def test_the_last_hop_needs_sight_only_up_to_the_target() -> None:
     # the target (x >= 6) is explored along the one run that entered it only: without the goal
-    # the far start states do not see the route's last point, with it they do
+    # the last hop threads the one explored strip, with it the target is open
     s = _sight([(0.0, 6.0, 0.0, 4.0), (6.0, 9.25, 1.75, 2.25)])
     path = np.array([[x, 2.0] for x in [*np.arange(0.5, 6.0, 0.5), 6.5, 7.5, 8.5, 9.0]])
     starts = np.array([[0.5, 0.3], [0.5, 3.7]])
     blind = plan(s, path, 32, np.array([0.5, 0.5]), starts)
     seen = plan(s, path, 32, np.array([0.5, 0.5]), starts, lambda X: X[:, 0] >= 6.0)
-    assert seen.seen == (1.0,) and len(seen) == 0
-    assert len(blind) >= 1
+    assert min(seen.seen) == 1.0 and min(seen.roomy) == 1.0
+    assert blind.roomy[-1] < 1.0
 
 
 def test_boxes_of_their_own_sizes_give_a_verified_chain() -> None:
