@@ -26,12 +26,30 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
+def _boxes(route: Any, task: Any, starts: np.ndarray, cfg: Any) -> tuple[list[Any], dict[str, Any]]:
+    """The waypoint boxes, through ``waypoint_boxes`` where it exists (an older checkout: one box
+    per point, all ``half`` wide)."""
+    import refine.explore as ex
+
+    if hasattr(ex, "waypoint_boxes"):
+        out: tuple[list[Any], dict[str, Any]] = ex.waypoint_boxes(route, task, starts, cfg)
+        return out
+    path = ex.shortcut(route, task)
+    half = route.archive.size * cfg.width
+    wps = ex.place_waypoints(route, path, cfg.max_hop, half, starts)
+    return [[(w, half)] for w in wps], {}
+
+
 def run(
-    edge: tuple[str, str], rooms: list[tuple[int, int]], seed: int, timesteps: int
+    edge: tuple[str, str],
+    rooms: list[tuple[int, int]],
+    seed: int,
+    timesteps: int,
+    funnel: bool = False,
 ) -> dict[str, Any]:
     import envs
     from envs.scenarios import spec_for
-    from refine.explore import ExploreConfig, explore, place_waypoints, shortcut
+    from refine.explore import ExploreConfig, explore
     from refine.learn import LearnConfig, learn
     from refine.learn.task import EdgeTask
     from refine.procedures import Candidate, route_refine
@@ -48,19 +66,18 @@ def run(
     rng = np.random.default_rng(seed)
     which = rng.integers(len(boxes), size=50)
     starts = np.array([rng.uniform(*boxes[k]) for k in which])
-    cfg = ExploreConfig()
+    cfg = ExploreConfig(funnel=True) if funnel else ExploreConfig()
     t0 = time.perf_counter()
     route = explore(f, task, [s[None] for s in starts], cfg, seed)
     assert route is not None, "exploration found no route"
-    path = shortcut(route, task)
-    half = route.archive.size * cfg.width
-    try:
-        hops = place_waypoints(route, path, cfg.max_hop, half, starts, task)
-    except TypeError:  # an older placement, without the task
-        hops = place_waypoints(route, path, cfg.max_hop, half, starts)
-    # an older placement returns the points alone, every box ``half`` wide
-    wps, halves = (hops, half) if isinstance(hops, np.ndarray) else (hops.points, hops.half)
+    boxes_, info = _boxes(route, task, starts, cfg)
+    wps = np.array([b[0][0] for b in boxes_])
+    halves = np.array([b[0][1] for b in boxes_])
     cand = route_refine(g, edge, wps, halves)
+    if any(len(b) > 1 for b in boxes_):
+        from refine.procedures import route_refine_boxes
+
+        cand = route_refine_boxes(g, edge, boxes_)
     assert isinstance(cand, Candidate)
     explore_s = time.perf_counter() - t0
     chain = [e for e in cand.route]
@@ -81,9 +98,10 @@ def run(
         "timesteps_per_edge": timesteps,
         "exploration_steps": route.steps,
         "waypoints": np.round(wps, 2).tolist(),
-        "half_widths": np.round(np.broadcast_to(halves, wps.shape), 3).tolist(),
-        "hop_sight": None if isinstance(hops, np.ndarray) else list(hops.seen),
-        "hop_room": None if isinstance(hops, np.ndarray) else list(hops.roomy),
+        "half_widths": np.round(halves, 3).tolist(),
+        "hop_sight": info.get("hop_sight"),
+        "hop_room": info.get("hop_room"),
+        "funnel": info.get("funnel"),
         "hops": [
             [a, b, None if (a, b) not in res.rollouts else round(res.rollouts[(a, b)].p_hat, 3)]
             for a, b in chain
@@ -104,11 +122,12 @@ def main() -> None:
     ap.add_argument("--room", default="5,1")
     ap.add_argument("--timesteps", type=int, default=80_000)
     ap.add_argument("--label", default="")
+    ap.add_argument("--funnel", action="store_true", help="branch the first waypoints")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/route_chain.json")
     a = ap.parse_args()
     u, v = a.edge.split(",")
     rooms = [(int(r.split(",")[0]), int(r.split(",")[1])) for r in a.room.split(";")]
-    row = {"label": a.label, **run((u, v), rooms, a.seed, a.timesteps)}
+    row = {"label": a.label, **run((u, v), rooms, a.seed, a.timesteps, a.funnel)}
     print(json.dumps(row), flush=True)
     doc = json.loads(a.out.read_text()) if a.out.exists() else {"rows": []}
     doc["rows"].append(row)

@@ -19,14 +19,16 @@ import heapq
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
 from envs.edge import EdgeEnvFactory, replays
 from envs.types import FloatArray
+from refine.funnel import Box, funnel
 from refine.learn.task import EdgeTask
-from refine.procedures import CannotRefine, Outcome, route_refine
+from refine.procedures import CannotRefine, Outcome, route_refine_boxes
 from refine.waypoints import FINE, Cell, Hops, Sight, plan, spread
 from spectrl.graph import AbstractGraph, EdgeKey
 
@@ -39,7 +41,9 @@ class ExploreConfig:
     at most ``max_hop`` route cells apart, each a box ``width`` cells either side. Once a
     route is found, ``polish`` more rounds walk from its cells: the search stops at the first
     run into the target, so the route's last stretch is explored along that one run only,
-    and sight needs the space around it."""
+    and sight needs the space around it. ``funnel``: where the first waypoint is not in sight
+    of every start state, branch the first waypoints (:mod:`refine.funnel`; it needs a learner
+    with ``shaping = "region"``)."""
 
     steps: int = 1_000_000
     batch: int = 256
@@ -49,6 +53,7 @@ class ExploreConfig:
     max_hop: int = 32
     width: float = 1.0
     polish: int = 16
+    funnel: bool = False
 
 
 @dataclass
@@ -248,30 +253,35 @@ def _round(
     return None
 
 
-def shortcut(route: Route, task: EdgeTask) -> FloatArray:
-    """The route's cells shortened over the archive's observed moves (Dijkstra on cell-centre
-    distances), as representative states from the route's first cell to its last."""
+def _moves(route: Route) -> tuple[dict[Cell, list[Cell]], dict[Cell, FloatArray], Cell]:
+    """The archive's observed moves with the route's own (the last one enters the target), a
+    representative state per cell (the target cell's is the route's last state), the target
+    cell."""
     a = route.archive
     cells = a.cells(route.states)
-    first, goal_state = cells[0], route.states[-1]
     graph: dict[Cell, list[Cell]] = {}
     for x, y in a.moves:
         graph.setdefault(x, []).append(y)
-    # the route's own consecutive cells are moves too (the last one enters the target)
     for x, y in itertools.pairwise(cells):
         if x != y:
             graph.setdefault(x, []).append(y)
-    goal = cells[-1]
     reps = dict(a.rep)
-    reps.setdefault(goal, goal_state)
-    for c in cells:
-        reps.setdefault(c, route.states[cells.index(c)])
-    best = {first: 0.0}
+    for c, x in zip(cells, route.states, strict=True):
+        reps.setdefault(c, x)
+    reps[cells[-1]] = route.states[-1]
+    return graph, reps, cells[-1]
+
+
+def _dijkstra(
+    graph: dict[Cell, list[Cell]], reps: dict[Cell, FloatArray], root: Cell, stop: Cell | None
+) -> dict[Cell, Cell]:
+    """Shortest paths from ``root`` on cell-centre distances: each reached cell's predecessor."""
+    best = {root: 0.0}
     back: dict[Cell, Cell] = {}
-    heap = [(0.0, first)]
+    heap = [(0.0, root)]
     while heap:
         d, x = heapq.heappop(heap)
-        if x == goal:
+        if x == stop:
             break
         if d > best.get(x, math.inf):
             continue
@@ -280,11 +290,41 @@ def shortcut(route: Route, task: EdgeTask) -> FloatArray:
             if nd < best.get(y, math.inf):
                 best[y], back[y] = nd, x
                 heapq.heappush(heap, (nd, y))
+    return back
+
+
+def shortcut(route: Route, task: EdgeTask) -> FloatArray:
+    """The route's cells shortened over the archive's observed moves (Dijkstra on cell-centre
+    distances), as representative states from the route's first cell to its last."""
+    graph, reps, goal = _moves(route)
+    first = route.archive.cell(route.states[0])
+    back = _dijkstra(graph, reps, first, goal)
     path = [goal]
     while path[-1] != first:
         path.append(back[path[-1]])
-    out = np.array([reps[c] for c in reversed(path)])
-    out[-1] = goal_state
+    return np.array([reps[c] for c in reversed(path)])
+
+
+def routes_from(route: Route, starts: FloatArray) -> list[FloatArray | None]:
+    """For each start state, the shortest way over the archive's moves from its cell into the
+    target (one tree: ways that meet go on together), as ``[start, representatives...,
+    route's last state]``; None where the start's cell has no way there."""
+    graph, reps, goal = _moves(route)
+    rev: dict[Cell, list[Cell]] = {}
+    for x, ys in graph.items():
+        for y in ys:
+            rev.setdefault(y, []).append(x)
+    toward = _dijkstra(rev, reps, goal, None)
+    out: list[FloatArray | None] = []
+    for s in np.asarray(starts, np.float64):
+        c = route.archive.cell(s)
+        if c != goal and c not in toward:
+            out.append(None)
+            continue
+        way = [c]
+        while way[-1] != goal:
+            way.append(toward[way[-1]])
+        out.append(np.array([s, *(reps[x] for x in way[1:])]))
     return out
 
 
@@ -332,12 +372,22 @@ def explore_refine(
             f"exploration found no route into β({e[1]}) within β({e[0]}→{e[1]}) "
             f"in {config.steps} steps",
         )
+    starts = np.array([np.asarray(z, np.float64)[0] for z in trajectories])
+    boxes, details = waypoint_boxes(route, task, starts, config)
+    return route_refine_boxes(g, e, boxes, details)
+
+
+def waypoint_boxes(
+    route: Route, task: EdgeTask, starts: FloatArray, config: ExploreConfig
+) -> tuple[list[list[Box]], dict[str, Any]]:
+    """The waypoints of a found route, each a list of boxes (centre, half-width), and what
+    placed them: one box per waypoint (:func:`place_waypoints`), or with ``config.funnel`` a
+    funnel of branches where the first waypoint is not in sight of every start state."""
     path = shortcut(route, task)
     half = route.archive.size * config.width
-    starts = np.array([np.asarray(z, np.float64)[0] for z in trajectories])
     hops = place_waypoints(route, path, config.max_hop, half, starts, task)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-    details = {
+    details: dict[str, Any] = {
         "exploration_steps": route.steps,
         "cells": len(route.archive.rep),
         "route_length": round(length, 2),
@@ -346,4 +396,20 @@ def explore_refine(
         "hop_sight": list(hops.seen),
         "hop_room": list(hops.roomy),
     }
-    return route_refine(g, e, hops.points, hops.half, details)
+    boxes = [[(p, h)] for p, h in zip(hops.points, hops.half, strict=True)]
+    if config.funnel and hops.seen and hops.seen[0] < 1.0:
+        ways = [w for w in routes_from(route, spread(starts, 32)) if w is not None]
+        main = routes_from(route, route.states[:1])[0]
+        goal = task.target.contains
+        sight = route.archive.sight()
+        f = None if main is None else funnel(sight, main, ways, config.max_hop, half, goal)
+        if f is not None:
+            boxes = f.boxes
+            details["funnel"] = {
+                "branches": f.branches,
+                "depth": f.depth,
+                "covered": f.covered,
+                "pieces": [len(b) for b in f.boxes],
+                "trunk_sight": list(f.trunk.seen),
+            }
+    return boxes, details

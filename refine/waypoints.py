@@ -130,13 +130,13 @@ def _dense(sight: Sight) -> _Grid | None:
 
 def seen_by(sight: Sight, sources: FloatArray, b: FloatArray) -> int:
     """How many of ``sources`` see ``b`` in a straight line over explored space."""
-    return int(_seen_many(sight, np.asarray(sources, np.float64), np.asarray(b)[None])[0][0])
+    return int(seen_many(sight, np.asarray(sources, np.float64), np.asarray(b)[None])[0][0])
 
 
 Goal = Callable[[FloatArray], np.ndarray]
 
 
-def _seen_many(
+def seen_many(
     sight: Sight,
     sources: FloatArray,
     targets: FloatArray,
@@ -239,7 +239,7 @@ def plan(
         last = np.array([k == m for k in ahead])
         for s2, size in enumerate(SIZES):
             box = np.where(last[:, None], np.nan, half * size)
-            seen, spare = _seen_many(sight, src, path[ahead], box, goal)
+            seen, spare = seen_many(sight, src, path[ahead], box, goal)
             cost = 1.0 + UNSEEN * (1.0 - seen / len(src)) + TIGHT * (1.0 - spare / len(src))
             shares = zip((seen / len(src)).tolist(), (spare / len(src)).tolist(), strict=True)
             for k, sh, c in zip(ahead, shares, cost.tolist(), strict=True):

@@ -1,6 +1,7 @@
-"""Waypoint placement over explored space (refine.waypoints): the dense occupancy grid decides
-as the cell-by-cell rule does, every hop of a corridor's chain sees its target, the last hop
-needs sight only up to the target region, and boxes of different sizes give a verified chain."""
+"""Waypoint placement over explored space (refine.waypoints, refine.funnel): the dense occupancy
+grid decides as the cell-by-cell rule does, every hop of a corridor's chain sees its target, the
+last hop needs sight only up to the target region, boxes of different sizes give a verified
+chain, and a funnel gives starts in two rooms one branch each into one verified chain."""
 
 from __future__ import annotations
 
@@ -8,8 +9,9 @@ import itertools
 
 import numpy as np
 
-from refine.procedures import Candidate, route_refine
-from refine.waypoints import Sight, plan, seen_by
+from refine.funnel import funnel
+from refine.procedures import Candidate, route_refine, route_refine_boxes
+from refine.waypoints import Sight, plan, seen_by, seen_many
 from spectrl.graph import AbstractGraph
 from spectrl.regions import Region
 from verify.witness import verify_step
@@ -82,5 +84,45 @@ def test_boxes_of_their_own_sizes_give_a_verified_chain() -> None:
     assert cand.graph.vertices[w2].contains(np.array([[9.4, 5.4]]))[0]
     assert not cand.graph.vertices[w2].contains(np.array([[9.7, 5.0]]))[0]
     assert cand.graph.vertices[w1].contains(np.array([[5.9, 1.9]]))[0]
+    report = verify_step(g, cand.graph, cand.witness)
+    assert report.ok, report.failure
+
+
+def test_a_funnel_gives_each_room_of_starts_its_own_branch_into_one_chain() -> None:
+    # room A [0, 4] x [0, 4] joins room B [6, 10] x [0, 4] by a passage at y in [1.5, 2.5];
+    # the way out goes up from B through [8, 9] x [4, 12]
+    s = _sight(
+        [(0.0, 4.0, 0.0, 4.0), (4.0, 6.0, 1.5, 2.5), (6.0, 10.0, 0.0, 4.0), (8.0, 9.0, 4.0, 12.0)]
+    )
+    up = [np.array([8.5, y]) for y in np.arange(4.5, 12.0, 0.5)]
+    via = [np.array([x, 2.0]) for x in np.arange(3.5, 8.6, 0.5)] + [np.array([8.5, 3.0])]
+    from_a = [
+        np.array([np.array([0.5, 3.5]), *via, *up]),
+        np.array([np.array([0.5, 0.5]), *via, *up]),
+    ]
+    from_b = [np.array([np.array([9.5, 0.5]), np.array([8.5, 3.0]), *up])]
+    main = from_a[0]
+    out = funnel(s, main, [*from_a, *from_b], 32, np.array([0.5, 0.5]), None)
+    assert out is not None and out.branches >= 2 and out.covered == 1.0
+    assert len(out.boxes[0]) >= 2  # the first waypoint is a union: one box in sight of each room
+    meet = out.boxes[out.depth - 1]
+    has = [any(np.array_equal(meet[0][0], c) for c, _ in b) for b in out.boxes[: out.depth]]
+    # a branch that has reached the meeting box stays in it: once a piece, always a piece
+    assert len(meet) == 1 and has[-1] and has == sorted(has)
+    for w in (*from_a, *from_b):  # every start sees some box of the first waypoint with room
+        first = out.boxes[0]
+        _, spare = seen_many(
+            s, w[:1], np.array([c for c, _ in first]), np.array([h for _, h in first])
+        )
+        assert spare.max() == 1
+    g = AbstractGraph(
+        2,
+        {"A": Region.box([0, 0], [10, 4]), "B": Region.box([8, 11], [9, 12])},
+        {("A", "B"): Region.box([0, 0], [10, 12])},
+        "A",
+        frozenset({"B"}),
+    )
+    cand = route_refine_boxes(g, ("A", "B"), out.boxes)
+    assert isinstance(cand, Candidate) and "unions of boxes" in cand.description
     report = verify_step(g, cand.graph, cand.witness)
     assert report.ok, report.failure
