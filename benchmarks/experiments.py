@@ -103,7 +103,16 @@ def run_one(target: str, out: Path, config: Any, tag: dict[str, Any]) -> dict[st
         "seconds": round(seconds, 1),
         "load_average": [round(v, 2) for v in (*load0, *os.getloadavg())],
         "run_dir": str(out),
+        "commit": _commit(),
     }
+
+
+def _commit() -> str:
+    """The checkout's commit (rows of different code are told apart), '' outside git."""
+    import subprocess
+
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True)
+    return out.stdout.decode().strip() if out.returncode == 0 else ""
 
 
 def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, Any]]]:
@@ -112,6 +121,8 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     budgets = [int(b) for b in args.budgets.split(",")]
     runs: list[tuple[str, dict[str, Any], dict[str, Any]]] = []
     base = {"n_eval": args.n_eval, "max_refinements": args.max_refinements}
+    if args.run_workers > 1:  # where a run's jobs run; its results do not depend on it
+        base.update(workers=args.run_workers, backend=args.backend, address=args.address)
     if args.baseline:
         base["max_refinements"] = 0
     if args.quick:
@@ -147,6 +158,14 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     return runs
 
 
+def _key(target: str, config: dict[str, Any]) -> str:
+    """A run's identity: its target and the options its results depend on."""
+    from refine.config import PLACEMENT
+
+    options = {k: v for k, v in config.items() if k not in PLACEMENT}
+    return json.dumps([target, options], sort_keys=True)
+
+
 def _dirl_file(spec: str) -> str:
     from envs.scenarios import get_scenario
 
@@ -176,6 +195,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--runs", type=Path, default=Path("runs/experiments"))
     ap.add_argument("--workers", type=int, default=1, help="runs at once (one process each)")
+    ap.add_argument(
+        "--run-workers", type=int, default=1, help="workers inside each run (RunConfig.workers)"
+    )
     ap.add_argument("--backend", default="process", choices=("process", "ray"))
     ap.add_argument("--address", default="", help="a Ray cluster to join (with --backend ray)")
     args = ap.parse_args(argv)
@@ -195,7 +217,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     out = args.out or RESULTS / f"experiments_{name}.json"
     doc = json.loads(out.read_text()) if out.exists() and not args.quick else {"rows": []}
-    done = {json.dumps([r["target"], r["config"]], sort_keys=True) for r in doc["rows"]}
+    # a run stopped before it finished (collected) is run again, and its row replaced
+    done = {_key(r["target"], r["config"]) for r in doc["rows"] if r.get("finished", True)}
     if args.collect:
         known = {r["run_dir"] for r in doc["rows"]}
         for d in sorted((args.runs / name).glob("*/summary.json")):
@@ -209,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.only and not any(o in target for o in args.only):
             continue
         config = RunConfig(**over)
-        if json.dumps([target, config.to_json()], sort_keys=True) in done:
+        if _key(target, config.to_json()) in done:
             continue
         run_dir = args.runs / name / f"{Path(target).stem}-{len(doc['rows']) + len(todo)}"
         label = f"{Path(target).stem} {tag} seed {config.seed}"
@@ -219,6 +242,8 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(row, JobFailed):
             print(f"{todo[i].name}: {row}", flush=True)
             return
+        key = _key(row["target"], row["config"])
+        doc["rows"] = [r for r in doc["rows"] if _key(r["target"], r["config"]) != key]
         doc["rows"].append(row)
         doc.update(experiment=name, machine=platform.platform(), cpus=os.cpu_count())
         atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
