@@ -142,6 +142,24 @@ def test_ray_runs_jobs_and_reports_failures() -> None:
     assert not ray.is_initialized(), "the local Ray it started is shut down"
 
 
+def test_ray_joins_a_running_cluster(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    ray_cli = Path(sys.executable).parent / "ray"
+    if not ray_cli.exists():
+        pytest.skip("no ray command next to this Python")
+    port = "6392"
+    start = [str(ray_cli), "start", "--head", "--port", port, "--num-cpus", "1"]
+    start += ["--include-dashboard", "false", "--disable-usage-stats"]
+    subprocess.run(start, check=True, capture_output=True, timeout=120)
+    try:
+        with get_executor("ray", 2, address=f"127.0.0.1:{port}") as ex:
+            assert "cluster at 127.0.0.1" in ex.describe()
+            assert ex.map(_jobs(3)) == [0, 1, 4]
+    finally:
+        subprocess.run([str(ray_cli), "stop", "--force"], capture_output=True, timeout=120)
+
+
 # ---------------------------------------------------------------- the loop
 
 
