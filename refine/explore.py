@@ -41,9 +41,10 @@ class ExploreConfig:
     at most ``max_hop`` route cells apart, each a box ``width`` cells either side. Once a
     route is found, ``polish`` more rounds walk from its cells: the search stops at the first
     run into the target, so the route's last stretch is explored along that one run only,
-    and sight needs the space around it. ``funnel``: where the first waypoint is not in sight
-    of every start state, branch the first waypoints (:mod:`refine.funnel`; it needs a learner
-    with ``shaping = "region"``)."""
+    and sight needs the space around it. ``off_path``: how many explored cells off the route
+    may be waypoints too (more is slower to place). ``funnel``: where the first waypoint is
+    not in sight of every start state, branch the first waypoints (:mod:`refine.funnel`; it
+    needs a learner with ``shaping = "region"``)."""
 
     steps: int = 1_000_000
     batch: int = 256
@@ -53,6 +54,7 @@ class ExploreConfig:
     max_hop: int = 32
     width: float = 1.0
     polish: int = 16
+    off_path: int = 150
     funnel: bool = False
 
 
@@ -335,6 +337,7 @@ def place_waypoints(
     half: FloatArray,
     starts: FloatArray | None = None,
     task: EdgeTask | None = None,
+    off_path: int = 0,
 ) -> Hops:
     """Waypoint boxes along ``path`` (a shortcut route of cell representatives) such that every
     state a hop can start from sees the hop's target point in a straight line over explored
@@ -343,10 +346,31 @@ def place_waypoints(
     (``starts``, at most 32 of them spread out; default the route's first point), a later hop
     from the free part of the previous box. The path's last point (in the target) is not a
     waypoint; the last hop needs sight only up to ``task``'s target, which its runs never
-    explore (they end on entering it)."""
+    explore (they end on entering it). Up to ``off_path`` waypoint candidates lie off the path,
+    at explored cells near the start states or near the path."""
     sources = path[:1] if starts is None or len(starts) == 0 else spread(starts, 32)
     goal = None if task is None else task.target.contains
-    return plan(route.archive.sight(), path, max_hop, half, sources, goal)
+    extra = _near(route, sources, path, off_path)
+    return plan(route.archive.sight(), path, max_hop, half, sources, goal, extra)
+
+
+def _near(route: Route, sources: FloatArray, path: FloatArray, n: int) -> FloatArray:
+    """Explored cells' representatives off the path that could be waypoints: within the
+    bounding box of ``sources`` (one cell wider on every side: a first waypoint the start
+    states share) or within a cell of a path point (e.g. on a door's axis in front of it); at
+    most ``n`` of them, spread out."""
+    if n <= 0:
+        return np.zeros((0, path.shape[1]))
+    reps = np.array(list(route.archive.rep.values()))
+    size = route.archive.size
+    lo, hi = sources.min(axis=0) - size, sources.max(axis=0) + size
+    by_starts = np.all((reps >= lo) & (reps <= hi), axis=1)
+    by_path = np.zeros(len(reps), dtype=bool)
+    for chunk in np.array_split(np.arange(len(reps)), max(1, len(reps) // 512)):
+        gap = np.abs(reps[chunk, None, :] - path[None, :, :]) <= size
+        by_path[chunk] = np.any(np.all(gap, axis=2), axis=1)
+    out = reps[by_starts | by_path]
+    return spread(out, n) if len(out) else out
 
 
 def explore_refine(
@@ -385,7 +409,7 @@ def waypoint_boxes(
     funnel of branches where the first waypoint is not in sight of every start state."""
     path = shortcut(route, task)
     half = route.archive.size * config.width
-    hops = place_waypoints(route, path, config.max_hop, half, starts, task)
+    hops = place_waypoints(route, path, config.max_hop, half, starts, task, config.off_path)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     details: dict[str, Any] = {
         "exploration_steps": route.steps,

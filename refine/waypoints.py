@@ -206,6 +206,7 @@ def plan(
     half: FloatArray,
     starts: FloatArray,
     goal: Goal | None = None,
+    extra: FloatArray | None = None,
 ) -> Hops:
     """The waypoint boxes along ``path`` that make the cheapest chain: a hop costs 1, plus
     ``UNSEEN`` times the share of its sources that do not see its target point up to its box
@@ -215,9 +216,17 @@ def plan(
     centred on a path point, at most ``max_hop`` points past the previous one and outside its
     box, and is one of ``SIZES`` times ``half`` wide: a smaller box keeps the next hop's runs
     away from a wall corner that a larger one straddles. Dijkstra over (point, size), on the
-    path's points first moved to the most room nearby (:func:`centred`)."""
+    path's points first moved to the most room nearby (:func:`centred`). A waypoint may also be
+    one of ``extra`` (explored points off the path: in front of a door that the start states
+    share, on a door's axis), as far along as its nearest path point."""
     path = centred(sight, path)
     m = len(path) - 1
+    xs = np.zeros((0, path.shape[1])) if extra is None else centred(sight, extra, ends=True)
+    pts = np.vstack([path, xs])
+    # an off-path point is as far along as the path point nearest to it, never in the target
+    near = np.argmin(np.linalg.norm(xs[:, None, :] - path[None, :, :], axis=2), axis=1)
+    prog = np.concatenate([np.arange(m + 1), np.clip(near, 1, m)])
+    keep = np.concatenate([np.ones(m + 1, bool), near < m])
     start: tuple[int, int] = (0, -1)
     best: dict[tuple[int, int], float] = {start: 0.0}
     back: dict[tuple[int, int], tuple[tuple[int, int], tuple[float, float]]] = {}
@@ -230,16 +239,15 @@ def plan(
             continue
         i, s = node
         h = half * SIZES[max(s, 0)]
-        src = starts if s < 0 else box_sources(sight, path[i], h)
-        ahead = [
-            k
-            for k in range(i + 1, min(m, i + max_hop) + 1)
-            if k == m or np.any(np.abs(path[k] - path[i]) > h)
-        ] or [i + 1]
+        src = starts if s < 0 else box_sources(sight, pts[i], h)
+        p = 0 if s < 0 else int(prog[i])
+        window = keep & (prog > p) & (prog <= p + max_hop)
+        window &= np.any(np.abs(pts - pts[i]) > h, axis=1) | (np.arange(len(pts)) == m)
+        ahead = np.flatnonzero(window).tolist() or [min(p + 1, m)]
         last = np.array([k == m for k in ahead])
         for s2, size in enumerate(SIZES):
             box = np.where(last[:, None], np.nan, half * size)
-            seen, spare = seen_many(sight, src, path[ahead], box, goal)
+            seen, spare = seen_many(sight, src, pts[ahead], box, goal)
             cost = 1.0 + UNSEEN * (1.0 - seen / len(src)) + TIGHT * (1.0 - spare / len(src))
             shares = zip((seen / len(src)).tolist(), (spare / len(src)).tolist(), strict=True)
             for k, sh, c in zip(ahead, shares, cost.tolist(), strict=True):
@@ -249,21 +257,21 @@ def plan(
                 if nd < best.get(nxt, np.inf):
                     best[nxt], back[nxt] = nd, (node, sh)
                     heapq.heappush(heap, (nd, nxt))
-    return _unwind(back, (m, 0), path, half)
+    return _unwind(back, (m, 0), pts, half)
 
 
-def centred(sight: Sight, path: FloatArray, reach: int = 2) -> FloatArray:
-    """``path`` with each point but the first and the last moved to the explored point of most
-    clearance at most ``reach`` fine cells away per coordinate (the nearest of equals): a
-    route's cell representatives lie wherever a random walk crossed the cell, often against a
-    door's frame; waypoints in a door's middle leave the runs room."""
+def centred(sight: Sight, path: FloatArray, reach: int = 2, ends: bool = False) -> FloatArray:
+    """``path`` with each point but the first and the last (all of them with ``ends``) moved to
+    the explored point of most clearance at most ``reach`` fine cells away per coordinate (the
+    nearest of equals): a route's cell representatives lie wherever a random walk crossed the
+    cell, often against a door's frame; waypoints in a door's middle leave the runs room."""
     path = np.asarray(path, np.float64).copy()
-    if len(path) <= 2:
+    if len(path) <= 2 and not ends:
         return path
     ticks = np.arange(-reach, reach + 1, dtype=np.float64)
     offs = np.array(list(itertools.product(ticks, repeat=path.shape[1]))) * sight.fine
     offs = offs[np.argsort(np.linalg.norm(offs, axis=1), kind="stable")]
-    for i in range(1, len(path) - 1):
+    for i in range(0, len(path)) if ends else range(1, len(path) - 1):
         cand = path[i] + offs
         room = np.where(sight.inside(cand), sight.clearance(cand), -1.0)
         if room.max() > room[0]:

@@ -21,7 +21,7 @@ from refine.waypoints import seen_by
 from verify import decide_subset
 from verify.witness import verify_step
 
-SMALL = ExploreConfig(steps=400_000, batch=128)
+SMALL = ExploreConfig(steps=400_000, batch=128, off_path=20)
 
 
 def _add9() -> tuple:
