@@ -86,6 +86,7 @@ def run_one(target: str, out: Path, config: Any, tag: dict[str, Any]) -> dict[st
     if out.exists():
         shutil.rmtree(out)
     load0 = os.getloadavg()
+    commit = _commit()  # now: the checkout may move on while the run goes
     t0 = time.perf_counter()
     run = run_target(target, config, out, progress=False)
     seconds = time.perf_counter() - t0
@@ -103,7 +104,7 @@ def run_one(target: str, out: Path, config: Any, tag: dict[str, Any]) -> dict[st
         "seconds": round(seconds, 1),
         "load_average": [round(v, 2) for v in (*load0, *os.getloadavg())],
         "run_dir": str(out),
-        "commit": _commit(),
+        "commit": commit,
     }
 
 
@@ -243,7 +244,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{todo[i].name}: {row}", flush=True)
             return
         key = _key(row["target"], row["config"])
-        doc["rows"] = [r for r in doc["rows"] if _key(r["target"], r["config"]) != key]
+        old = [r for r in doc["rows"] if _key(r["target"], r["config"]) == key]
+        doc.setdefault("superseded", []).extend(old)  # kept: earlier code's numbers
+        doc["rows"] = [r for r in doc["rows"] if r not in old]
         doc["rows"].append(row)
         doc.update(experiment=name, machine=platform.platform(), cpus=os.cpu_count())
         atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
@@ -331,6 +334,10 @@ def table() -> str:
                 run += f" layout {r['config']['layout']}"
             if r.get("finished") is False:
                 run += f" (stopped after {len(r['accepted'])} steps)"
+            if r.get("commit"):
+                run += f", code {r['commit']}"
+            if r["config"].get("workers", 1) > 1:
+                run += f", {r['config']['workers']} workers"
             product = f"{b['product']:.3f}" if b.get("measured") else "-"
             lines.append(
                 f"| {doc['experiment']} | {run} | {_fmt(a)} → {_fmt(b)} | {product} | "
