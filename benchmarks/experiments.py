@@ -195,7 +195,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--runs", type=Path, default=Path("runs/experiments"))
-    ap.add_argument("--workers", type=int, default=1, help="runs at once (one process each)")
+    ap.add_argument(
+        "--workers", type=int, default=1, help="runs at once, one process each (0: one per core)"
+    )
     ap.add_argument(
         "--run-workers", type=int, default=1, help="workers inside each run (RunConfig.workers)"
     )

@@ -37,6 +37,7 @@ def default_out(target: str, seed: int) -> Path:
 
 
 PPO_CONFIGS = ("fast", "paper")
+NONNEGATIVE = ("patience", "avoid_k", "max_refinements", "edge_horizon", "restarts", "workers")
 SHAPINGS = ("center", "region")
 
 
@@ -70,7 +71,7 @@ class RunConfig:
     layout: int = _opt(-1, "layout of scenarios generated per seed, e.g. random100 (-1: --seed)")
     edge_horizon: int = _opt(0, "most steps per edge (0: the environment's horizon)")
     threads: int = _opt(1, "torch threads (1 is fastest for small MLPs on few cores)")
-    workers: int = _opt(1, "train this many candidates at once, one worker each (1: in-process)")
+    workers: int = _opt(1, "jobs at once, one worker each (1: in this process; 0: one per core)")
     backend: str = _opt("process", "where workers run: process (this machine) or ray")
     address: str = _opt("", "Ray cluster to join, e.g. ray://head:10001 ('': start a local Ray)")
 
@@ -79,10 +80,10 @@ class RunConfig:
             raise _error(f"unknown learner {self.learner!r}; known: {list(LEARNERS)}")
         if self.shaping not in SHAPINGS:
             raise _error(f"unknown shaping {self.shaping!r}; known: {list(SHAPINGS)}")
-        for key in ("timesteps", "n_eval", "threads", "workers"):
+        for key in ("timesteps", "n_eval", "threads"):
             if getattr(self, key) < 1:
                 raise _error(f"{key} must be >= 1, got {getattr(self, key)}")
-        for key in ("patience", "avoid_k", "max_refinements", "edge_horizon", "restarts"):
+        for key in NONNEGATIVE:
             if getattr(self, key) < 0:
                 raise _error(f"{key} must be >= 0, got {getattr(self, key)}")
         if self.backend not in BACKENDS:

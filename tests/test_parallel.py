@@ -87,7 +87,9 @@ def test_the_cli_knows_every_back_end() -> None:
 
 def test_get_executor_chooses_and_refuses() -> None:
     assert isinstance(get_executor("process", 1), SerialExecutor)
-    assert isinstance(get_executor("process", 2), ProcessExecutor)
+    with get_executor("process", 2) as two, get_executor("process", 0) as per_core:
+        assert isinstance(two, ProcessExecutor)
+        assert per_core.workers == (os.cpu_count() or 1), "0: one per core"
     with pytest.raises(ExecutorError, match="unknown back end 'slurm'"):
         get_executor("slurm", 2)
     with pytest.raises(ExecutorError, match="needs --backend ray"):

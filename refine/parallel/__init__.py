@@ -3,6 +3,8 @@ processes or on Ray; see :mod:`refine.parallel.base`."""
 
 from __future__ import annotations
 
+import os
+
 from refine.parallel.base import (
     Executor,
     ExecutorError,
@@ -21,9 +23,12 @@ BACKENDS = ("process", "ray")
 def get_executor(
     backend: str = "process", workers: int = 1, address: str = "", retries: int = 2
 ) -> Executor:
-    """The executor for ``workers`` workers: in this process for one local worker, else a pool
-    of worker processes (``"process"``) or Ray (``"ray"``; ``address`` joins a running cluster,
-    otherwise a local Ray is started and shut down on :meth:`~Executor.close`)."""
+    """The executor for ``workers`` workers (0: one per core of this machine): in this process for
+    one local worker, else a pool of worker processes (``"process"``) or Ray (``"ray"``;
+    ``address`` joins a running cluster, otherwise a local Ray is started and shut down on
+    :meth:`~Executor.close`)."""
+    if workers == 0:
+        workers = os.cpu_count() or 1
     if backend not in BACKENDS:
         raise ExecutorError(f"unknown back end {backend!r}; known: {list(BACKENDS)}")
     if backend == "ray":
