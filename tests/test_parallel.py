@@ -4,7 +4,6 @@ whose candidates train in parallel gives the serial run's export, numbers and po
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -37,6 +36,7 @@ from verify.export import CertifiedChain
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from test_refine_loop import FakeLearner, FakeResult, FakeRollouts, _graph  # noqa: E402
+from test_runs import _same_run as _same  # noqa: E402
 
 # ---------------------------------------------------------------- jobs a worker can import
 
@@ -228,34 +228,6 @@ def test_candidates_trained_ahead_leave_the_serial_attempts(
 
 ARGS = ["run", "reach9", "--timesteps", "1000", "--n-eval", "16", "-p", "0.3"]
 ARGS += ["--max-refinements", "2", "--seed", "3", "--quiet", "--no-progress"]
-
-
-def _numbers(run: Path) -> Any:
-    s = json.loads((run / "summary.json").read_text())
-
-    def strip(x: Any) -> Any:
-        if isinstance(x, dict):
-            skip = ("seconds", "verify_seconds", "workers", "backend", "address")
-            return {k: strip(v) for k, v in x.items() if k not in skip}
-        if isinstance(x, list):
-            return [strip(v) for v in x]
-        return x
-
-    return strip(s)
-
-
-def _same(a: Path, b: Path) -> None:
-    import torch
-
-    from refine.learn import load_policies
-
-    assert (a / "certified.json").read_text() == (b / "certified.json").read_text()
-    assert _numbers(a) == _numbers(b)
-    pa, pb = load_policies(a / "policies"), load_policies(b / "policies")
-    assert sorted(pa) == sorted(pb)
-    for e in pa:
-        x, y = pa[e].model.policy.state_dict(), pb[e].model.policy.state_dict()
-        assert all(torch.equal(x[k], y[k]) for k in x), e
 
 
 @pytest.fixture(scope="module")

@@ -62,10 +62,14 @@ def _cli(*args: str, **kw: Any) -> subprocess.Popen[bytes]:
     return subprocess.Popen([sys.executable, "-m", "refine", *args], cwd=ROOT, env=env, **kw)
 
 
+#: what may differ between two runs that computed the same thing
+WALL_CLOCK_AND_PLACEMENT = ("seconds", "verify_seconds", "workers", "backend", "address")
+
+
 def _strip(x: Any) -> Any:
-    """A summary without its wall-clock times."""
+    """A summary without its wall-clock times and where its jobs ran."""
     if isinstance(x, dict):
-        return {k: _strip(v) for k, v in x.items() if k not in ("seconds", "verify_seconds")}
+        return {k: _strip(v) for k, v in x.items() if k not in WALL_CLOCK_AND_PLACEMENT}
     if isinstance(x, list):
         return [_strip(v) for v in x]
     return x

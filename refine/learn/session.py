@@ -215,9 +215,9 @@ class Session:
         (without one, nothing: each edge is trained by :meth:`train` in its turn)."""
         if self.executor is None or len(edges) < 2:
             return
+        factory, log_dir = Shared(self.factory), self.config.log_dir
         jobs = [
-            Job(f"{a}->{b}", train_edge_job, (self.job((a, b)), Shared(self.factory), self._tb_dir))
-            for a, b in edges
+            Job(f"{a}->{b}", train_edge_job, (self.job((a, b)), factory, log_dir)) for a, b in edges
         ]
         for e, done in zip(edges, self.executor.map(jobs), strict=True):
             if isinstance(done, JobFailed):
@@ -311,10 +311,6 @@ class Session:
         )
         self._bars[edge] = bar
         return bar
-
-    @property
-    def _tb_dir(self) -> str | None:
-        return self.config.log_dir
 
     def _edge_writer(self, edge: EdgeKey, trainer: EdgeTrainer) -> Any:
         """The edge's TensorBoard sub-run (:func:`~refine.learn.trainer.edge_tensorboard`)."""
