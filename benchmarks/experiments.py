@@ -122,6 +122,9 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     budgets = [int(b) for b in args.budgets.split(",")]
     runs: list[tuple[str, dict[str, Any], dict[str, Any]]] = []
     base = {"n_eval": args.n_eval, "max_refinements": args.max_refinements}
+    for key in ("restarts", "stop_at", "confirm"):
+        if getattr(args, key) is not None:
+            base[key] = getattr(args, key)
     if args.run_workers > 1:  # where a run's jobs run; its results do not depend on it
         base.update(workers=args.run_workers, backend=args.backend, address=args.address)
     if args.baseline:
@@ -161,9 +164,10 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
 
 def _key(target: str, config: dict[str, Any]) -> str:
     """A run's identity: its target and the options its results depend on."""
-    from refine.config import PLACEMENT
+    from refine.config import RunConfig
 
-    options = {k: v for k, v in config.items() if k not in PLACEMENT}
+    # a row written before an option existed ran at its default
+    options = RunConfig(**config).result_options()
     return json.dumps([target, options], sort_keys=True)
 
 
@@ -186,6 +190,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-eval", type=int, default=1000)
     ap.add_argument("--max-refinements", type=int, default=10)
     ap.add_argument("--baseline", action="store_true", help="the learner alone, no refinement")
+    ap.add_argument(
+        "--restarts", type=int, default=None, help="retrain a weak edge from new seeds (RunConfig)"
+    )
+    ap.add_argument("--stop-at", type=float, default=None, help="an edge's early stop (RunConfig)")
+    ap.add_argument("--confirm", type=int, default=None, help="rollouts confirming a stop")
     ap.add_argument("--quick", action="store_true", help="tiny budgets (tests)")
     ap.add_argument("--only", nargs="*", default=None, help="only these targets (nine, dirl)")
     ap.add_argument(

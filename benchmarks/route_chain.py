@@ -46,6 +46,8 @@ def run(
     seed: int,
     timesteps: int,
     funnel: bool = False,
+    restarts: int = 0,
+    learn_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     import envs
     from envs.scenarios import spec_for
@@ -88,7 +90,14 @@ def run(
         edge[0],
         frozenset({edge[1]}),
     )
-    conf = LearnConfig(edge_timesteps=timesteps, n_eval=300, n_path_eval=300, seed=seed)
+    conf = LearnConfig(
+        edge_timesteps=timesteps,
+        n_eval=300,
+        n_path_eval=300,
+        seed=seed,
+        restarts=restarts,
+        **(learn_options or {}),
+    )
     t1 = time.perf_counter()
     res = learn(sub, f, "dirl", conf)
     return {
@@ -96,6 +105,8 @@ def run(
         "rooms": [list(r) for r in rooms],
         "seed": seed,
         "timesteps_per_edge": timesteps,
+        "restarts": restarts,
+        "learn_options": learn_options or {},
         "exploration_steps": route.steps,
         "waypoints": np.round(wps, 2).tolist(),
         "half_widths": np.round(halves, 3).tolist(),
@@ -115,6 +126,18 @@ def run(
     }
 
 
+def _options(a: argparse.Namespace) -> dict[str, Any]:
+    """The LearnConfig options given that differ from its defaults."""
+    out: dict[str, Any] = {}
+    if a.stochastic:
+        out["deterministic"] = False
+    if a.stop_at != 0.98:
+        out["stop_at"] = a.stop_at
+    if a.confirm:
+        out["confirm"] = a.confirm
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seed", type=int, default=0)
@@ -123,11 +146,18 @@ def main() -> None:
     ap.add_argument("--timesteps", type=int, default=80_000)
     ap.add_argument("--label", default="")
     ap.add_argument("--funnel", action="store_true", help="branch the first waypoints")
+    ap.add_argument("--restarts", type=int, default=0, help="retrain weak hops from new seeds")
+    ap.add_argument("--stochastic", action="store_true", help="evaluate with sampled actions")
+    ap.add_argument("--stop-at", type=float, default=0.98, help="a hop's early stop")
+    ap.add_argument("--confirm", type=int, default=0, help="rollouts confirming a hop's stop")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/route_chain.json")
     a = ap.parse_args()
     u, v = a.edge.split(",")
     rooms = [(int(r.split(",")[0]), int(r.split(",")[1])) for r in a.room.split(";")]
-    row = {"label": a.label, **run((u, v), rooms, a.seed, a.timesteps, a.funnel)}
+    row = {
+        "label": a.label,
+        **run((u, v), rooms, a.seed, a.timesteps, a.funnel, a.restarts, _options(a)),
+    }
     print(json.dumps(row), flush=True)
     doc = json.loads(a.out.read_text()) if a.out.exists() else {"rows": []}
     doc["rows"].append(row)

@@ -37,7 +37,15 @@ def default_out(target: str, seed: int) -> Path:
 
 
 PPO_CONFIGS = ("fast", "paper")
-NONNEGATIVE = ("patience", "avoid_k", "max_refinements", "edge_horizon", "restarts", "workers")
+NONNEGATIVE = (
+    "patience",
+    "avoid_k",
+    "max_refinements",
+    "edge_horizon",
+    "restarts",
+    "confirm",
+    "workers",
+)
 SHAPINGS = ("center", "region")
 
 
@@ -64,7 +72,9 @@ class RunConfig:
     shaping: str = _opt("center", "edge reward: progress to the target's centre, or to the region")
     deterministic: bool = _opt(False, "evaluate with deterministic actions (default: sample)")
     patience: int = _opt(0, "stop an edge after this many checks without improvement (0: never)")
-    restarts: int = _opt(0, "retrain an edge that reached its target but not 0.98 from new seeds")
+    restarts: int = _opt(0, "retrain an edge short of --stop-at from new seeds")
+    stop_at: float = _opt(0.98, "an edge stops training once its check estimate reaches this")
+    confirm: int = _opt(0, "rollouts that must confirm a check at --stop-at before an edge stops")
     avoid_k: int = _opt(10, "AvoidRefine's tail length k")
     margin: float = _opt(0.5, "grow each hull by this much (sound: intersected with the original)")
     seed: int = _opt(0, "makes the run reproducible")
@@ -92,8 +102,9 @@ class RunConfig:
             raise _error(f"address {self.address!r} needs backend 'ray'")
         if self.ppo not in PPO_CONFIGS:
             raise _error(f"unknown PPO configuration {self.ppo!r}; known: {PPO_CONFIGS}")
-        if not 0.0 < self.threshold <= 1.0:
-            raise _error(f"threshold must be in (0, 1], got {self.threshold}")
+        for key in ("threshold", "stop_at"):
+            if not 0.0 < getattr(self, key) <= 1.0:
+                raise _error(f"{key} must be in (0, 1], got {getattr(self, key)}")
 
     def learn_config(self, *, log_dir: str | None = None, progress: bool = False) -> LearnConfig:
         from refine.learn import LearnConfig, get_config
@@ -115,6 +126,8 @@ class RunConfig:
             patience=self.patience or None,
             edge_horizon=self.edge_horizon or None,
             restarts=self.restarts,
+            stop_at=self.stop_at,
+            confirm=self.confirm,
         )
 
     def refine_config(self) -> RefineConfig:

@@ -5,8 +5,10 @@ tried in order (SeqRefine, AddRefine, PastRefine, OrRefine). Each candidate is f
 (every obligation of docs/DESIGN.md §5 discharged by z3 and certified) and only then trained
 (new and changed edges only; every other policy is reused and re-evaluated from its new start
 states).
-The first candidate whose route reaches ``p`` is accepted; if none does, the best verified
-candidate that improves the edge is accepted and the log says so.
+The first candidate whose route reaches ``p`` is accepted; if none does, RouteRefine's
+candidate (waypoints on an explored route, where the environment can start runs at given
+states) is tried too, and the best verified candidate that improves the edge is accepted and
+the log says so.
 
 A :class:`RefinementRun` holds the whole state of a run (the certified chain, the current
 learning result, every attempt, the edges already tried); :class:`RunHooks` are told of every
@@ -242,8 +244,12 @@ class RefinementRun:
                 best is None or trial.p_after > best.p_after
             ):
                 best = trial
-        if best is None and self.config.explore is not None:
-            best = self._explore(e, route)
+        if self.config.explore is not None:
+            # an edge the procedures leave short of p: a multi-room edge at 0.6 is one that
+            # waypoints in sight of each other can carry further than any one cut of its target
+            found = self._explore(e, route)
+            if found is not None and (best is None or found.p_after > best.p_after):
+                best = found
         if best is not None and best.p_after >= self.config.threshold:
             best.attempt.accepted = True
             self.log(f"  accepted {best.candidate.procedure}: {best.candidate.description}")
@@ -260,8 +266,9 @@ class RefinementRun:
         return None
 
     def _explore(self, e: EdgeKey, route: _Pending | CannotRefine | None) -> Trial | None:
-        """RouteRefine: where no candidate improved ``e``, waypoints along an explored route
-        (``route``: its candidate, already made and perhaps trained, see :meth:`_route_ahead`)."""
+        """RouteRefine: where no candidate brought ``e`` to ``p``, waypoints along an explored
+        route (``route``: its candidate, already made and perhaps trained, see
+        :meth:`_route_ahead`); None unless it improves the edge."""
         trial = (
             self._settle(route) if route is not None else next(self._trials([self._route(e)]), None)
         )
@@ -280,15 +287,15 @@ class RefinementRun:
         )
 
     def _route_ahead(self, e: EdgeKey, outs: list[Outcome]) -> _Pending | CannotRefine | None:
-        """With workers, for an edge that no run traversed (where RouteRefine is the likely way
-        on), RouteRefine's candidate is made and verified now and trained with the first batch.
-        The decision is the serial run's: it is used, and recorded, only if no other candidate
-        improves the edge, which is when the serial run would make and train the same one."""
-        if self.config.explore is None or self._ahead == 1 or any(self.result.rollouts[e].success):
+        """With workers, RouteRefine's candidate is made and verified now and trained with the
+        first batch. The decision is the serial run's: it is used, and recorded, only if no
+        other candidate reaches ``p``, which is when the serial run would make and train the
+        same one."""
+        if self.config.explore is None or self._ahead == 1:
             return None
         self.log(
             "  route_refine: made ahead, to train beside the other candidates (used only if "
-            "none of them improves the edge)"
+            "none of them reaches p)"
         )
         out = self._route(e)
         if isinstance(out, CannotRefine):

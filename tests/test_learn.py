@@ -260,6 +260,59 @@ def test_keep_best_restores_the_best_check(
     assert all(torch.equal(final[k], want[k]) for k in final)
 
 
+@pytest.mark.parametrize(
+    ("confirm", "stops_at"),
+    [(0, 256), (32, 768)],  # without a confirmation the first check at stop_at stops the edge
+)
+def test_a_check_at_stop_at_is_confirmed_before_the_edge_stops(
+    confirm: int,
+    stops_at: int,
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    g, f = nine
+    e = ("START", "R20")
+    cfg = tiny_config(edge_timesteps=1024, stop_at=0.9, confirm=confirm, n_check=8)
+    s = Session("dirl", g, f, cfg)
+    s.set_starts("START", None)
+    # checks (8 rollouts) pass at 256 and 768; the first confirmation (32 rollouts) finds 20
+    # successes: pooled (8 + 20) / 40 = 0.7 < 0.9, so training goes on; the second finds 32
+    results = iter(
+        [
+            (8, 8, "check256"),
+            (20, 32, "confirm256"),
+            (4, 8, "check512"),
+            (8, 8, "check768"),
+            (32, 32, "confirm768"),
+            (16, 16, "eval"),
+        ]
+    )
+    asked: list[tuple[int, str]] = []
+
+    class Fake:
+        def __init__(self, k: int, n: int) -> None:
+            self.p_hat, self.successes, self.n = k / n, k, n
+
+    def fake_evaluate(self: EdgeTrainer, n: int, salt: str = "") -> Fake:
+        asked.append((n, salt))
+        if confirm == 0 and salt == "eval":
+            return Fake(16, 16)
+        k, m, want = next(results)
+        assert (m, salt) == (n, want)
+        return Fake(k, m)
+
+    monkeypatch.setattr(EdgeTrainer, "evaluate", fake_evaluate)
+    s.train(e)
+    assert s.timesteps[e] == stops_at
+    assert [c.timesteps for c in s.trainers[e].checks][-1] == stops_at
+    if confirm:
+        assert (32, "confirm256") in asked and (32, "confirm768") in asked
+    else:
+        assert not any(salt.startswith("confirm") for _, salt in asked)
+    with pytest.raises(LearnError, match="confirm"):
+        LearnConfig(confirm=-1)
+
+
 def test_jobs_and_policies_pickle(nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory]) -> None:
     """A job (with a trained prefix policy) survives pickling, and the unpickled policy acts
     exactly as the original: what a worker process needs."""

@@ -318,12 +318,20 @@ def _cmdline(pid: int) -> bytes:
         return b""
 
 
-@pytest.mark.parametrize("regular_helps", [False, True])
+@pytest.mark.parametrize(
+    ("p_other", "want"),
+    [
+        (0.0, [("other", False, 0.0), ("route", True, 0.6)]),  # nothing else helps
+        (0.5, [("other", False, 0.5), ("route", True, 0.6)]),  # the route helps more
+        (0.7, [("other", True, 0.7), ("route", False, 0.6)]),  # the other one helps more
+        (0.995, [("other", True, 0.995)]),  # the other one reaches p: no route is recorded
+    ],
+)
 def test_a_route_trained_ahead_is_used_exactly_when_the_serial_run_would_use_it(
-    monkeypatch: pytest.MonkeyPatch, regular_helps: bool
+    monkeypatch: pytest.MonkeyPatch, p_other: float, want: list[tuple[str, bool, float]]
 ) -> None:
-    """An edge no run traversed: with workers, RouteRefine's candidate trains beside the other
-    candidates; it is recorded and accepted only when none of them improved the edge."""
+    """With workers, RouteRefine's candidate trains beside the other candidates; it is
+    recorded only when none of them reached p, and accepted when it is the best of them."""
     import numpy as np
 
     g, e = _graph(), ("START", "GOAL")
@@ -342,7 +350,6 @@ def test_a_route_trained_ahead_is_used_exactly_when_the_serial_run_would_use_it(
         return route
 
     monkeypatch.setattr(loop, "explore_refine", explore)
-    p_other = 0.5 if regular_helps else 0.0
 
     def outcome(graph: Any) -> FakeResult:
         p = 0.0 if graph is g else p_other if graph is other.graph else 0.6
@@ -370,10 +377,9 @@ def test_a_route_trained_ahead_is_used_exactly_when_the_serial_run_would_use_it(
     serial, parallel = run(None), run(ahead)
     assert rows(parallel) == rows(serial)
     assert ahead.batches == [2], "the route trained beside the other candidate"
-    want = (
-        [("other", True, 0.5)] if regular_helps else [("other", False, 0.0), ("route", True, 0.6)]
-    )
     assert rows(parallel) == want
+    # the serial run makes the route only when it needs it; with workers it is made ahead
+    assert len(made) == (2 if len(want) == 2 else 1)
 
 
 def test_the_out_edges_of_a_vertex_train_at_once_with_the_serial_results(tmp_path: Path) -> None:

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 from refine.learn.config import LearnConfig
 from refine.learn.jobs import EdgeJob
 from refine.learn.policy import EdgePolicy
+from refine.learn.rollouts import EdgeRollouts
 
 #: a check must beat the best earlier one by this much to count as an improvement
 MIN_DELTA = 0.01
@@ -39,6 +40,8 @@ class EdgeTrainer(Protocol):
     timesteps: int
 
     def never_reached(self) -> bool: ...
+
+    def evaluate(self, n: int, salt: str) -> EdgeRollouts: ...
 
 
 class TrainCallback:
@@ -84,13 +87,25 @@ class CallbackList(TrainCallback):
 
 
 class StopOnEstimate(TrainCallback):
-    """Stop once a check estimate reaches ``stop_at``."""
+    """Stop once a check estimate reaches ``stop_at``; with ``confirm`` > 0, only once
+    ``confirm`` more rollouts of the same policy, pooled with the check's, agree. A check of
+    200 rollouts passes a policy of true success 0.97 at 0.98 about one time in four, and on a
+    path of twenty such edges the shortfall multiplies; the confirmation runs only when a
+    check passes, so an edge that is clearly short or clearly done pays nothing for it."""
 
-    def __init__(self, stop_at: float) -> None:
+    def __init__(self, stop_at: float, confirm: int = 0, n_check: int = 0) -> None:
         self.stop_at = stop_at
+        self.confirm = confirm
+        self.n_check = n_check
 
     def on_check(self, check: Check) -> bool:
-        return check.p_hat < self.stop_at
+        if check.p_hat < self.stop_at:
+            return True
+        if self.confirm == 0:
+            return False
+        ro = self.trainer.evaluate(self.confirm, f"confirm{check.timesteps}")
+        pooled = (check.p_hat * self.n_check + ro.successes) / (self.n_check + ro.n)
+        return pooled < self.stop_at
 
 
 class _Best(TrainCallback):
@@ -220,7 +235,7 @@ def stopping_rules(config: LearnConfig) -> list[TrainCallback]:
     documented there."""
     out: list[TrainCallback] = []
     if config.stop_at is not None:
-        out.append(StopOnEstimate(config.stop_at))
+        out.append(StopOnEstimate(config.stop_at, config.confirm, config.n_check))
     if config.patience is not None:
         out.append(StopOnPlateau(config.patience))
     if config.give_up is not None:

@@ -29,6 +29,8 @@ class LearnConfig:
       training episode reaching the target: with ``fast32``, ``R20 -> R22`` first succeeded in a
       check after 32k timesteps with zero training hits, so 24k cut it off on 4 of 5 seeds of
       benchmarks/dirl_rooms.py; 48k (six checks of 8192) did not.
+    * ``confirm``: when a check reaches ``stop_at``, this many more rollouts must agree (the
+      pooled estimate still at least ``stop_at``) before the edge stops (0: stop at once).
     * ``restarts``: an edge whose best check reached its target but not ``stop_at`` is
       trained again from another seed, at most this many times; the best attempt is kept.
     * ``keep_best``: when an edge stops below its best check estimate (patience, budget),
@@ -52,6 +54,7 @@ class LearnConfig:
     give_up: int | None = 49_152
     keep_best: bool = True
     restarts: int = 0
+    confirm: int = 0
     n_eval: int = 1000
     n_path_eval: int = 1000
     edge_horizon: int | None = None
@@ -77,8 +80,10 @@ class LearnConfig:
             raise LearnError(f"LearnConfig.stop_at must be in (0, 1], got {self.stop_at}")
         if self.give_up is not None and self.give_up < 1:
             raise LearnError(f"LearnConfig.give_up must be >= 1, got {self.give_up}")
-        if not isinstance(self.restarts, int) or self.restarts < 0:
-            raise LearnError(f"LearnConfig.restarts must be an integer >= 0, got {self.restarts}")
+        for key in ("restarts", "confirm"):
+            v = getattr(self, key)
+            if not isinstance(v, int) or v < 0:
+                raise LearnError(f"LearnConfig.{key} must be an integer >= 0, got {v!r}")
         if self.patience is not None and self.patience < 1:
             raise LearnError(f"LearnConfig.patience must be >= 1, got {self.patience}")
         get_config(self.ppo)
