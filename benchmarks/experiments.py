@@ -30,6 +30,7 @@ long sweep can be interrupted and continued with the same command) and a PNG per
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -86,7 +87,7 @@ def run_one(target: str, out: Path, config: Any, tag: dict[str, Any]) -> dict[st
     if out.exists():
         shutil.rmtree(out)
     load0 = os.getloadavg()
-    commit = _commit()  # now: the checkout may move on while the run goes
+    commit = _commit()
     t0 = time.perf_counter()
     run = run_target(target, config, out, progress=False)
     seconds = time.perf_counter() - t0
@@ -108,12 +109,20 @@ def run_one(target: str, out: Path, config: Any, tag: dict[str, Any]) -> dict[st
     }
 
 
+@functools.cache
 def _commit() -> str:
-    """The checkout's commit (rows of different code are told apart), '' outside git."""
+    """The commit of the code this process runs (rows of different code are told apart), with
+    ``+`` when tracked files had changes; '' outside git. Read once per process, at its first
+    run: the modules are imported then, and the checkout may move on during a sweep."""
     import subprocess
 
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True)
-    return out.stdout.decode().strip() if out.returncode == 0 else ""
+    def git(*args: str) -> str:
+        out = subprocess.run(["git", *args], cwd=ROOT, capture_output=True)
+        return out.stdout.decode().strip() if out.returncode == 0 else ""
+
+    head = git("rev-parse", "--short", "HEAD")
+    dirty = git("status", "--porcelain", "--untracked-files=no")
+    return head + ("+" if head and dirty else "")
 
 
 def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, Any]]]:
