@@ -131,7 +131,9 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     budgets = [int(b) for b in args.budgets.split(",")]
     runs: list[tuple[str, dict[str, Any], dict[str, Any]]] = []
     base = {"n_eval": args.n_eval, "max_refinements": args.max_refinements}
-    for key in ("restarts", "stop_at", "confirm"):
+    # a stop is confirmed with as many rollouts as an estimate has
+    base["confirm"] = args.n_eval if args.confirm is None else args.confirm
+    for key in ("restarts", "stop_at"):
         if getattr(args, key) is not None:
             base[key] = getattr(args, key)
     if args.run_workers > 1:  # where a run's jobs run; its results do not depend on it
@@ -203,7 +205,9 @@ def main(argv: list[str] | None = None) -> int:
         "--restarts", type=int, default=None, help="retrain a weak edge from new seeds (RunConfig)"
     )
     ap.add_argument("--stop-at", type=float, default=None, help="an edge's early stop (RunConfig)")
-    ap.add_argument("--confirm", type=int, default=None, help="rollouts confirming a stop")
+    ap.add_argument(
+        "--confirm", type=int, default=None, help="rollouts confirming a stop (default: --n-eval)"
+    )
     ap.add_argument("--quick", action="store_true", help="tiny budgets (tests)")
     ap.add_argument("--only", nargs="*", default=None, help="only these targets (nine, dirl)")
     ap.add_argument(
