@@ -127,15 +127,8 @@ def run(
 
 
 def _options(a: argparse.Namespace) -> dict[str, Any]:
-    """The LearnConfig options given that differ from its defaults."""
-    out: dict[str, Any] = {}
-    if a.stochastic:
-        out["deterministic"] = False
-    if a.stop_at != 0.98:
-        out["stop_at"] = a.stop_at
-    if a.confirm:
-        out["confirm"] = a.confirm
-    return out
+    """The LearnConfig options of the command line."""
+    return {"deterministic": not a.stochastic, "stop_at": a.stop_at, "confirm": a.confirm}
 
 
 def main() -> None:

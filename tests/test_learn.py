@@ -363,6 +363,32 @@ def test_an_edge_short_of_stop_at_is_retrained_and_the_best_attempt_kept(
         LearnConfig(restarts=-1)
 
 
+def test_a_stop_its_confirmation_refuted_is_retrained_and_a_confirmed_one_kept(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from refine.learn.callbacks import Check
+
+    g, f = nine
+    e = ("START", "R20")
+    # attempt 0: a check of 1.0 that its confirmation refuted; attempt 1: 0.95, confirmed
+    outcomes = iter([(1.0, False), (0.95, True), (0.99, True)])
+
+    def fake_train(self: EdgeTrainer, callback: object) -> object:
+        p, confirmed = next(outcomes)
+        self.timesteps += 1000
+        self.checks.append(Check(1000, p, 1))
+        self.reached_stop = confirmed
+        return self.policy
+
+    monkeypatch.setattr(EdgeTrainer, "train", fake_train)
+    s = Session("dirl", g, f, tiny_config(restarts=3, stop_at=0.9, confirm=32))
+    s.set_starts("START", None)
+    s.train(e)
+    kept = s.trainers[e]
+    assert kept.attempt == 1 and kept.reached_stop  # confirmed beats a higher refuted check
+    assert s.timesteps[e] == 2000  # no third attempt once one is confirmed
+
+
 def test_learning_leaves_nothing_in_the_temp_directory(
     nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
     tmp_path: Path,

@@ -38,6 +38,7 @@ class EdgeTrainer(Protocol):
     job: EdgeJob
     policy: EdgePolicy
     timesteps: int
+    reached_stop: bool
 
     def never_reached(self) -> bool: ...
 
@@ -101,11 +102,13 @@ class StopOnEstimate(TrainCallback):
     def on_check(self, check: Check) -> bool:
         if check.p_hat < self.stop_at:
             return True
-        if self.confirm == 0:
-            return False
-        ro = self.trainer.evaluate(self.confirm, f"confirm{check.timesteps}")
-        pooled = (check.p_hat * self.n_check + ro.successes) / (self.n_check + ro.n)
-        return pooled < self.stop_at
+        if self.confirm > 0:
+            ro = self.trainer.evaluate(self.confirm, f"confirm{check.timesteps}")
+            pooled = (check.p_hat * self.n_check + ro.successes) / (self.n_check + ro.n)
+            if pooled < self.stop_at:
+                return True
+        self.trainer.reached_stop = True
+        return False
 
 
 class _Best(TrainCallback):

@@ -44,6 +44,8 @@ class EdgeTrainer:
         self.timesteps = 0
         self.train_hits = 0
         self.checks: list[Check] = []
+        #: whether training stopped because the estimate reached ``stop_at`` (confirmed)
+        self.reached_stop = False
         self.seconds = 0.0
         self.eval_steps = 0
         #: this trainer's own global streams (PPO's seeding, action draws, minibatch shuffles)
@@ -158,16 +160,16 @@ def best_of_restarts(
     that reached its target but not ``stop_at`` is trained again from other seeds, up to
     ``restarts`` times (``fresh()``: their callbacks), and the attempt with the best check is
     returned, charged with the work of the others (PPO's outcome on one edge varies widely
-    between seeds)."""
+    between seeds). A check at ``stop_at`` that its confirmation refuted is short of it."""
     cfg = trainer.job.config
     trainer.train(CallbackList([*stopping_rules(cfg), *callbacks]))
-    stop = 1.0 if cfg.stop_at is None else cfg.stop_at
     for attempt in range(1, cfg.restarts + 1):
-        if trainer.best >= stop or trainer.best == 0.0:
+        if trainer.reached_stop or trainer.best == 0.0:
             break
         other = EdgeTrainer(trainer.job, trainer.factory, attempt)
         other.train(CallbackList([*stopping_rules(cfg), *fresh()]))
-        keep, drop = (other, trainer) if other.best > trainer.best else (trainer, other)
+        better = (other.reached_stop, other.best) > (trainer.reached_stop, trainer.best)
+        keep, drop = (other, trainer) if better else (trainer, other)
         keep.absorb(drop)
         trainer = keep
     return trainer
