@@ -95,10 +95,12 @@ def test_sb3_ppo_smoke() -> None:
     torch = pytest.importorskip("torch")
     torch.set_num_threads(1)
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
     sc = envs.get_scenario("dirl9")
     vec = RoomsVecEnv(sc.layout, 8, max_episode_steps=20, seed=0)
     model = PPO("MlpPolicy", vec, n_steps=16, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.set_logger(Logger(folder=None, output_formats=[]))  # else SB3 makes a dir in /tmp
     before = {k: v.clone() for k, v in model.policy.state_dict().items()}
     model.learn(total_timesteps=256)
     assert model.num_timesteps == 256  # two updates of 8 envs x 16 steps

@@ -1,0 +1,163 @@
+"""What the failing runs of a learned RouteRefine chain do, and whether the way its hops are run
+changes that: one chain of hundred learned as in ``route_chain.py`` (sampled actions, confirmed
+stops), then every hop rolled out 1000 times from the same start states with its sampled
+actions, its deterministic actions, and sampled actions with an "unstick" controller (random
+actions for ``r`` steps once the state has not moved for ``k`` steps). For each: the success,
+how many failures left the safe set or timed out, and for the failures their end state and
+closest approach to the hop's target.
+
+Run: ``python benchmarks/hop_failures.py [--seed S] [--edge M3,M4] [--room 4,4]``. Results:
+``benchmarks/results/hop_failures.json`` (one row per run, with the load average).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+#: (k, r) of the unstick controller; (0, 0) is the policy alone
+UNSTICK = ((2, 4), (3, 8), (5, 5))
+
+
+def rollout(
+    f: Any,
+    pol: Any,
+    task: Any,
+    starts: np.ndarray,
+    horizon: int,
+    seed: int,
+    deterministic: bool,
+    unstick: tuple[int, int] = (0, 0),
+) -> Any:
+    """``run_edge`` with an optional unstick controller in the loop."""
+    from refine.learn.rollouts import make_rollouts
+    from refine.learn.seeding import seeded
+
+    n, (k, r) = len(starts), unstick
+    rng = np.random.default_rng(seed + 99)
+    with seeded(seed):
+        venv = f.make(
+            n,
+            task=None,
+            starts=starts,
+            target=np.asarray(task.target_point),
+            seed=seed,
+            max_episode_steps=horizon + 1,
+        )
+        obs = np.asarray(venv.reset(), np.float32)
+        S = np.empty((horizon + 1, n, starts.shape[1]))
+        S[0] = f.states(venv)
+        done = task.target.contains(S[0]) | ~task.safe.contains(S[0])
+        still, left, rand, last = np.zeros(n, int), np.zeros(n, int), None, horizon
+        for t in range(1, horizon + 1):
+            act = pol.act(obs, deterministic)
+            if k > 0:
+                rand = np.zeros_like(act) if rand is None else rand
+                new = (left == 0) & (still >= k)
+                rand[new] = rng.uniform(-1, 1, size=(int(new.sum()), *act.shape[1:]))
+                left[new], still[new] = r, 0
+                act[left > 0] = rand[left > 0]
+                left[left > 0] -= 1
+            obs = np.asarray(venv.step(act)[0], np.float32)
+            S[t] = f.states(venv)
+            still = np.where(np.abs(S[t] - S[t - 1]).max(axis=1) > 1e-9, 0, still + 1)
+            done |= task.target.contains(S[t]) | ~task.safe.contains(S[t])
+            if done.all():
+                last = t
+                break
+        venv.close()
+    return make_rollouts(("", ""), S[: last + 1], task.target, task.safe, horizon)
+
+
+def describe(ro: Any, task: Any) -> dict[str, Any]:
+    fail = np.flatnonzero(~ro.success)
+    ends = [ro.trajectories[j] for j in fail]
+    return {
+        "success": round(ro.p_hat, 3),
+        "left_safe": int(ro.left_safe.sum()),
+        "timeouts": int(len(fail) - ro.left_safe[fail].sum()),
+        "fail_closest": [round(float(task.distance(z).min()), 2) for z in ends[:10]],
+        "fail_end": [np.round(z[-1], 2).tolist() for z in ends[:10]],
+        "fail_still_last100": [len(np.unique(np.round(z[-100:], 3), axis=0)) for z in ends[:10]],
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--edge", default="M3,M4")
+    ap.add_argument("--room", default="4,4")
+    ap.add_argument("--timesteps", type=int, default=80_000)
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/hop_failures.json")
+    a = ap.parse_args()
+    import route_chain
+
+    import refine.learn as rl
+    from refine.learn.task import EdgeTask
+
+    seen: dict[str, Any] = {}
+    learn = rl.learn
+
+    def keep(g: Any, f: Any, name: str, conf: Any) -> Any:
+        seen.update(g=g, f=f, res=learn(g, f, name, conf))
+        return seen["res"]
+
+    rl.learn = keep  # route_chain imports it at call time
+    edge = (a.edge.split(",")[0], a.edge.split(",")[1])
+    room = (int(a.room.split(",")[0]), int(a.room.split(",")[1]))
+    opts = {"deterministic": False, "stop_at": 0.99, "confirm": 300}
+    chain = route_chain.run(edge, [room], a.seed, a.timesteps, learn_options=opts)
+    g, f, res = seen["g"], seen["f"], seen["res"]
+    hops = []
+    for h in chain["hops"]:
+        e = (h[0], h[1])
+        ro, task = res.rollouts[e], EdgeTask.from_graph(g, e, f.bounds, shaping="region")
+        starts = ro.starts[np.random.default_rng(7).integers(len(ro.starts), size=1000)]
+        row: dict[str, Any] = {"hop": list(e), "estimate": h[2], "horizon": ro.horizon}
+        for name, det, un in [("sampled", False, (0, 0)), ("deterministic", True, (0, 0))] + [
+            (f"unstick{k},{r}", False, (k, r)) for k, r in UNSTICK
+        ]:
+            row[name] = describe(
+                rollout(f, res.policies[e], task, starts, ro.horizon, 11, det, un), task
+            )
+        print(
+            json.dumps(
+                {
+                    k: row[k] if k in ("hop", "estimate") else row[k]["success"]
+                    for k in row
+                    if k != "horizon"
+                }
+            ),
+            flush=True,
+        )
+        hops.append(row)
+    doc = json.loads(a.out.read_text()) if a.out.exists() else {"rows": []}
+    doc["about"] = __doc__.split("\n\n")[0]
+    doc["rows"].append(
+        {
+            "edge": list(edge),
+            "room": list(room),
+            "seed": a.seed,
+            "learn_options": opts,
+            "chain_end_to_end": chain["end_to_end"],
+            "hops": hops,
+            "load_average": [round(v, 2) for v in os.getloadavg()],
+        }
+    )
+    from spectrl.atomic import atomic_write_text
+
+    atomic_write_text(a.out, json.dumps(doc, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
