@@ -128,7 +128,10 @@ def run(
 
 def _options(a: argparse.Namespace) -> dict[str, Any]:
     """The LearnConfig options of the command line."""
-    return {"deterministic": not a.stochastic, "stop_at": a.stop_at, "confirm": a.confirm}
+    out = {"deterministic": not a.stochastic, "stop_at": a.stop_at, "confirm": a.confirm}
+    if a.hard_starts:
+        out["hard_starts"] = a.hard_starts
+    return out
 
 
 def main() -> None:
@@ -143,6 +146,9 @@ def main() -> None:
     ap.add_argument("--stochastic", action="store_true", help="evaluate with sampled actions")
     ap.add_argument("--stop-at", type=float, default=0.98, help="a hop's early stop")
     ap.add_argument("--confirm", type=int, default=0, help="rollouts confirming a hop's stop")
+    ap.add_argument(
+        "--hard-starts", type=float, default=0.0, help="share of training starts at failed states"
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/route_chain.json")
     a = ap.parse_args()
     u, v = a.edge.split(",")
