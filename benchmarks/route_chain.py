@@ -128,10 +128,7 @@ def run(
 
 def _options(a: argparse.Namespace) -> dict[str, Any]:
     """The LearnConfig options of the command line."""
-    out = {"deterministic": not a.stochastic, "stop_at": a.stop_at, "confirm": a.confirm}
-    if a.hard_starts:
-        out["hard_starts"] = a.hard_starts
-    return out
+    return {"deterministic": not a.stochastic, "stop_at": a.stop_at, "confirm": a.confirm}
 
 
 def main() -> None:
@@ -146,9 +143,6 @@ def main() -> None:
     ap.add_argument("--stochastic", action="store_true", help="evaluate with sampled actions")
     ap.add_argument("--stop-at", type=float, default=0.98, help="a hop's early stop")
     ap.add_argument("--confirm", type=int, default=0, help="rollouts confirming a hop's stop")
-    ap.add_argument(
-        "--hard-starts", type=float, default=0.0, help="share of training starts at failed states"
-    )
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/route_chain.json")
     a = ap.parse_args()
     u, v = a.edge.split(",")

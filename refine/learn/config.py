@@ -33,9 +33,6 @@ class LearnConfig:
       pooled estimate still at least ``stop_at``) before the edge stops (0: stop at once).
     * ``restarts``: an edge whose best check reached its target but not ``stop_at`` is
       trained again from another seed, at most this many times; the best attempt is kept.
-    * ``hard_starts``: the share of training episodes that start at states of the edge's failed
-      check runs, from their closest approach to the target on (:mod:`refine.learn.hardstarts`;
-      0: none). Estimates still start from the edge's own start states.
     * ``keep_best``: when an edge stops below its best check estimate (patience, budget),
       restore the parameters of the best check (the deterministic policy of a small-batch PPO
       can swing between checks); the reported estimate is still a fresh ``n_eval`` evaluation.
@@ -58,7 +55,6 @@ class LearnConfig:
     keep_best: bool = True
     restarts: int = 0
     confirm: int = 0
-    hard_starts: float = 0.0
     n_eval: int = 1000
     n_path_eval: int = 1000
     edge_horizon: int | None = None
@@ -88,8 +84,6 @@ class LearnConfig:
             v = getattr(self, key)
             if not isinstance(v, int) or v < 0:
                 raise LearnError(f"LearnConfig.{key} must be an integer >= 0, got {v!r}")
-        if not 0.0 <= self.hard_starts < 1.0:
-            raise LearnError(f"LearnConfig.hard_starts must be in [0, 1), got {self.hard_starts}")
         if self.patience is not None and self.patience < 1:
             raise LearnError(f"LearnConfig.patience must be >= 1, got {self.patience}")
         get_config(self.ppo)

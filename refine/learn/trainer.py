@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
-from envs.edge import EdgeEnvFactory, replays
+from envs.edge import EdgeEnvFactory
 from envs.types import BoolArray, FloatArray, TaskFn
 from refine.learn.callbacks import (
     CallbackList,
@@ -25,7 +25,6 @@ from refine.learn.callbacks import (
     TrainCallback,
     stopping_rules,
 )
-from refine.learn.hardstarts import HardStarts
 from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
 from refine.learn.policy import EdgePolicy, edge_tag
 from refine.learn.ppo import ObsScaler, ScaledVecEnv, make_ppo
@@ -51,8 +50,6 @@ class EdgeTrainer:
         self.eval_steps = 0
         #: this trainer's own global streams (PPO's seeding, action draws, minibatch shuffles)
         self.rng = RngStreams(self._seed())
-        #: training starts at states of failed check runs too (None: off, or a replaying env)
-        self.hard: HardStarts | None = None
         with self.rng.active():
             self.policy = self._new_policy()
 
@@ -71,9 +68,6 @@ class EdgeTrainer:
         job, ppo = self.job, self.job.config.ppo_config
         seed = self._seed()
         starts = job.prefix if job.prefix is not None else job.sampler(self.factory)
-        if job.config.hard_starts > 0 and job.prefix is None and not replays(self.factory):
-            self.hard = HardStarts(job.sampler(self.factory), job.config.hard_starts)
-            starts = self.hard
         # a replaying factory also takes a prefix as its starts (envs.edge)
         make: Callable[..., VecEnv] = self.factory.make
         venv = make(
@@ -90,9 +84,6 @@ class EdgeTrainer:
         return EdgePolicy(
             job.edge, model, ppo, t.target_point, job.horizon, t.params(), 0, seed, scaler
         )
-
-    def _hard_rng(self) -> np.random.Generator:
-        return np.random.default_rng(self.job.seed(f"hard{self.attempt}.{self.policy.timesteps}"))
 
     def _seed(self) -> int:
         return self.job.seed("train" if self.attempt == 0 else f"train{self.attempt}")
@@ -128,8 +119,6 @@ class EdgeTrainer:
         self.policy.timesteps += done
         self.timesteps += done
         ro = self.evaluate(self.job.config.n_check, f"check{self.policy.timesteps}")
-        if self.hard is not None:
-            self.hard.add(ro, self.job.task, self._hard_rng())
         self.seconds += time.perf_counter() - t0
         check = Check(self.policy.timesteps, ro.p_hat, self.train_hits)
         self.checks.append(check)
