@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -110,13 +111,13 @@ class _Run:
         phase: str,
         chain: CertifiedChain,
         policies: dict[EdgeKey, EdgePolicy],
-        tried: set[EdgeKey] | None = None,
+        tried: Mapping[EdgeKey, float | None] | None = None,
         attempts: list[Attempt] | None = None,
         partial: tuple[str, ...] = (),
     ) -> Path:
         labels = [*self.book.tensorboard, *self.learner.labels, *partial]
         s = self.run.seconds()
-        state = self.book.state(phase, tried or (), attempts or (), labels, s)
+        state = self.book.state(phase, tried or {}, attempts or (), labels, s)
         summary = self.book.summary(chain, attempts or (), s)
         return self.run.commit(chain, self.meta, policies, state, summary)
 
@@ -227,6 +228,27 @@ def _execute(ctx: _Run, config: RunConfig, resume: bool) -> RefinementRun:
     return refinement
 
 
+def _tried(rows: Any) -> dict[EdgeKey, float | None]:
+    """The ``tried`` field of a checkpoint's state: ``[u, v, estimate]`` per edge (``[u, v]``
+    in checkpoints older than the estimate: such an edge is not tried again)."""
+    out: dict[EdgeKey, float | None] = {}
+    for row in rows if isinstance(rows, list) else [rows]:
+        ok = (
+            isinstance(row, list)
+            and len(row) in (2, 3)
+            and all(isinstance(v, str) for v in row[:2])
+        )
+        if ok and len(row) == 3:
+            ok = isinstance(row[2], int | float) and not isinstance(row[2], bool)
+        if not ok:
+            raise RunDirError(
+                f"state.json: field 'tried' has {row!r}; each entry must be [u, v] or [u, v, "
+                "estimate] (the run directory is damaged: start a new run with another --out)"
+            )
+        out[(row[0], row[1])] = float(row[2]) if len(row) == 3 else None
+    return out
+
+
 def _refine(ctx: _Run, config: RunConfig, resume: bool, executor: Executor) -> RefinementRun:
     run, book, tgt = ctx.run, ctx.book, ctx.tgt
     ckpt = run.checkpoint() if resume else None
@@ -235,7 +257,7 @@ def _refine(ctx: _Run, config: RunConfig, resume: bool, executor: Executor) -> R
     if ckpt is not None and ckpt.phase == "refine":
         book.restore(ckpt.state)
         book.reset_tensorboard()
-        chain, tried = ckpt.chain, {(str(a), str(b)) for a, b in ckpt.state["tried"]}
+        chain, tried = ckpt.chain, _tried(ckpt.state["tried"])
         initial = _reevaluate(ctx, ckpt)
     else:
         partial: dict[EdgeKey, EdgePolicy] = {}
@@ -245,7 +267,7 @@ def _refine(ctx: _Run, config: RunConfig, resume: bool, executor: Executor) -> R
         elif resume:
             LOG.info("resuming %s: no checkpoint yet, starting from the beginning", run.path)
         book.reset_tensorboard(keep_partial=[f"coarse/{edge_tag(e)}" for e in partial])
-        chain, tried = CertifiedChain(tgt.graph), set()
+        chain, tried = CertifiedChain(tgt.graph), {}
         initial = _coarse(ctx, partial)
         ctx.commit("refine", chain, initial.policies)
     refinement = RefinementRun(

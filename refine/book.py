@@ -136,7 +136,7 @@ class RunBook:
     def state(
         self,
         phase: str,
-        tried: Iterable[EdgeKey],
+        tried: Mapping[EdgeKey, float | None],
         attempts: Iterable[Attempt],
         tensorboard: Iterable[str],
         seconds: float,
@@ -144,7 +144,7 @@ class RunBook:
         """What a checkpoint commits besides the chain and the policies."""
         return {
             "phase": phase,
-            "tried": sorted([list(e) for e in tried]),
+            "tried": sorted([[*e, p] if p is not None else list(e) for e, p in tried.items()]),
             "attempts": self.attempts(attempts),
             "history": self.history,
             "tensorboard": sorted(set(tensorboard)),

@@ -11,7 +11,8 @@ states) is tried too, and the best verified candidate that improves the edge is 
 the log says so.
 
 A :class:`RefinementRun` holds the whole state of a run (the certified chain, the current
-learning result, every attempt, the edges already tried); :class:`RunHooks` are told of every
+learning result, every attempt, the edges tried and their estimates then: an edge is tried
+again once a step elsewhere has changed its estimate); :class:`RunHooks` are told of every
 attempt and accepted step (a run directory checkpoints there).
 """
 
@@ -121,16 +122,39 @@ def baseline(result: LearnResult, old: AbstractGraph, cand: Candidate) -> float:
     return p
 
 
-def weak_edges(result: LearnResult, threshold: float, done: set[EdgeKey]) -> list[EdgeKey]:
-    """Learned edges below ``p``: those on the best path first, then the rest; each group
-    weakest first, ties in path order (the edge that blocks a path is the one to repair)."""
-    weak = [e for e, ro in result.rollouts.items() if ro.p_hat < threshold and e not in done]
+def weak_edges(
+    result: LearnResult, threshold: float, done: Mapping[EdgeKey, float | None]
+) -> list[EdgeKey]:
+    """Learned edges below ``p`` that were not tried yet, or whose estimate has changed since
+    they were tried (``done``: the estimate then, None if unknown): those on the best path
+    first, then the rest; each group weakest first, ties in path order (the edge that blocks a
+    path is the one to repair)."""
+    weak = [
+        e
+        for e, ro in result.rollouts.items()
+        if ro.p_hat < threshold and (e not in done or _changed(done[e], ro.p_hat))
+    ]
     path = result.best_path or ()
     on_path = [(path[i], path[i + 1]) for i in range(len(path) - 1)]
     first = [e for e in on_path if e in weak]
     first.sort(key=lambda e: result.rollouts[e].p_hat)  # stable: ties keep path order
     rest = sorted((e for e in weak if e not in first), key=lambda e: result.rollouts[e].p_hat)
     return first + rest
+
+
+def _changed(then: float | None, now: float) -> bool:
+    """Whether an edge tried at estimate ``then`` is worth trying again: an accepted step
+    elsewhere changed where its runs start (so its candidates differ); with the same estimate
+    its candidates would be trained again to the same results."""
+    return then is not None and then != now
+
+
+def _no_op(g: AbstractGraph, out: Outcome) -> Outcome:
+    """A candidate whose graph is the current one (e.g. a hull of reached states that covers
+    the whole target) would only re-evaluate the same policies: not worth a training round."""
+    if isinstance(out, Candidate) and out.graph == g:
+        return CannotRefine(out.procedure, out.edge, "the refined graph is the current one")
+    return out
 
 
 def reusable(
@@ -148,7 +172,7 @@ def reusable(
 
 class RefinementRun:
     """The state of one refinement run: the certified chain, the current learning result, every
-    attempt and the edges already tried. :meth:`run` refines until no weak edge is left or
+    attempt and the edges tried. :meth:`run` refines until no weak edge is left or
     ``max_refinements`` steps are accepted; ``stop_reason`` says which."""
 
     def __init__(
@@ -161,7 +185,7 @@ class RefinementRun:
         *,
         hooks: RunHooks | None = None,
         log: Log = _LOG.info,
-        tried: set[EdgeKey] | None = None,
+        tried: Mapping[EdgeKey, float | None] | None = None,
         resumed: bool = False,
         executor: Executor | None = None,
     ) -> None:
@@ -173,7 +197,8 @@ class RefinementRun:
         self.result = initial
         self.hooks = hooks or RunHooks()
         self.log = log
-        self.tried: set[EdgeKey] = set(tried or ())
+        #: the weak edges tried, with their estimate then (None: unknown, an old checkpoint)
+        self.tried: dict[EdgeKey, float | None] = dict(tried or {})
         self.attempts: list[Attempt] = []
         self.steps: list[AcceptedStep] = []
         self.stop_reason = ""
@@ -195,10 +220,12 @@ class RefinementRun:
                 break
             weak = weak_edges(self.result, self.config.threshold, self.tried)
             if not weak:
+                p = self.config.threshold
+                below = any(ro.p_hat < p for ro in self.result.rollouts.values())
                 self.stop_reason = (
-                    f"every learned edge reaches p = {self.config.threshold}"
-                    if not self.tried
-                    else "no weak edge left to refine"
+                    "no weak edge left to refine (each was tried at its current estimate)"
+                    if below
+                    else f"every learned edge reaches p = {p}"
                 )
                 break
             self.refine(weak[0])
@@ -207,8 +234,8 @@ class RefinementRun:
 
     def refine(self, e: EdgeKey) -> AcceptedStep | None:
         """Try the procedures on the weak edge ``e``; accept the chosen candidate, if any."""
-        self.tried.add(e)
         p_e = self.result.rollouts[e].p_hat
+        self.tried[e] = p_e
         self.log(f"weak edge {e[0]} -> {e[1]}: P = {p_e:.3f} < p = {self.config.threshold}")
         trial = self._choose(e)
         if trial is None:
@@ -233,7 +260,7 @@ class RefinementRun:
         """The first verified candidate reaching ``p``, else the best one that improves ``e``."""
         best: Trial | None = None
         g, result = self.graph, self.result
-        outs = list(candidates(g, e, result.rollouts[e], self.config.params))
+        outs = [_no_op(g, o) for o in candidates(g, e, result.rollouts[e], self.config.params)]
         route = self._route_ahead(e, outs)
         for trial in self._trials(outs, route):
             if trial.p_after >= self.config.threshold:

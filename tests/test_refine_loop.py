@@ -116,3 +116,72 @@ def test_a_candidate_that_does_not_help_is_not_accepted(monkeypatch: pytest.Monk
 def test_threshold_is_checked() -> None:
     with pytest.raises(Exception, match="threshold"):
         RefineConfig(threshold=1.5)
+
+
+def test_a_tried_edge_is_tried_again_only_once_its_estimate_has_changed() -> None:
+    g = _graph()
+    e = ("START", "GOAL")
+    r = FakeResult(g, {e: FakeRollouts(0.5)}, ("START", "GOAL"))
+    assert loop.weak_edges(r, 0.99, {}) == [e]  # type: ignore[arg-type]
+    assert loop.weak_edges(r, 0.99, {e: 0.5}) == []  # type: ignore[arg-type]
+    assert loop.weak_edges(r, 0.99, {e: 0.4}) == [e]  # type: ignore[arg-type]
+    assert loop.weak_edges(r, 0.99, {e: None}) == []  # type: ignore[arg-type]
+
+
+def test_a_step_elsewhere_makes_a_tried_edge_weak_again(monkeypatch: pytest.MonkeyPatch) -> None:
+    # two edges in a row; the second is tried first (weakest), nothing helps it; the first is
+    # then refined, which moves the second's start states: the second is tried again
+    V = {
+        "A": Region.box([0, 0], [2, 2]),
+        "B": Region.box([4, 4], [6, 6]),
+        "C": Region.box([8, 8], [10, 10]),
+    }
+    E = {("A", "B"): Region.universe(2), ("B", "C"): Region.universe(2)}
+    g = AbstractGraph(2, V, E, "A", {"C"})
+    ab, bc = ("A", "B"), ("B", "C")
+
+    def fake_learn(graph: AbstractGraph) -> FakeResult:
+        shrunk = graph.vertices["B"] != V["B"]
+        ro = {ab: FakeRollouts(1.0 if shrunk else 0.8), bc: FakeRollouts(0.6 if shrunk else 0.5)}
+        return FakeResult(graph, ro, ("A", "B", "C"))
+
+    def cands(graph: AbstractGraph, edge: EdgeKey, *a: Any, **k: Any) -> list[Candidate]:
+        if edge != ab or graph.vertices["B"] != V["B"]:
+            return []
+        W = dict(graph.vertices, B=Region.box([4, 4], [5, 5]))
+        return [
+            Candidate(
+                "reach_refine",
+                ab,
+                graph.replace(vertices=W),
+                {v: v for v in W},
+                (ab, bc),
+                (ab,),
+                "B shrank",
+            )
+        ]
+
+    monkeypatch.setattr(loop, "candidates", cands)
+    cfg = RefineConfig(max_refinements=3, explore=None)
+    out = autospec(g, object(), FakeLearner(fake_learn), cfg, lambda s: None)  # type: ignore[arg-type]
+    assert len(out.chain.steps) == 1
+    assert out.tried == {bc: 0.6, ab: 0.8}  # B -> C tried at 0.5, then again at 0.6
+    assert "each was tried at its current estimate" in out.stop_reason
+
+
+def test_a_candidate_that_changes_nothing_is_not_trained(monkeypatch: pytest.MonkeyPatch) -> None:
+    g = _graph()
+    e = ("START", "GOAL")
+    calls: list[AbstractGraph] = []
+
+    def fake_learn(graph: AbstractGraph) -> FakeResult:
+        calls.append(graph)
+        return FakeResult(graph, {e: FakeRollouts(0.3)}, ("START", "GOAL"))
+
+    same = Candidate("reach_refine", e, g, {v: v for v in g.vertices}, (e,), (e,), "no change")
+    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [same])
+    logs: list[str] = []
+    cfg = RefineConfig(explore=None)
+    out = autospec(g, object(), FakeLearner(fake_learn), cfg, logs.append)  # type: ignore[arg-type]
+    assert len(calls) == 1 and out.attempts == []  # the coarse learning only
+    assert any("the refined graph is the current one" in line for line in logs)
