@@ -223,7 +223,7 @@ class RefinementRun:
                 p = self.config.threshold
                 below = any(ro.p_hat < p for ro in self.result.rollouts.values())
                 self.stop_reason = (
-                    "no weak edge left to refine (each was tried at its current estimate)"
+                    "no weak edge left to refine: each was tried at its current estimate"
                     if below
                     else f"every learned edge reaches p = {p}"
                 )
