@@ -29,6 +29,7 @@ from refine.explore import ExploreConfig, explore_refine
 from refine.learn import LearnResult, edge_seed
 from refine.parallel import Executor, Job, JobFailed, SerialExecutor
 from refine.procedures import Candidate, CannotRefine, Outcome, Params, candidates
+from refine.scoring import baseline, no_op, reusable, route_success, weak_edges
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
 from verify.export import CertifiedChain
@@ -91,83 +92,6 @@ class RunHooks:
 
     def on_accept(self, run: RefinementRun, step: AcceptedStep) -> None:
         return None
-
-
-def route_success(
-    result: LearnResult, route: tuple[EdgeKey, ...], old: AbstractGraph | None = None
-) -> float:
-    """Product of the route's edge estimates. A route that starts at a vertex the refinement
-    created (PastRefine's ``u*``) must first be entered: its best incoming edge counts too."""
-    p = 1.0
-    for e in route:
-        ro = result.rollouts.get(e)
-        p *= 0.0 if ro is None else ro.p_hat
-    if route and old is not None and route[0][0] not in old.vertices:
-        first = route[0][0]
-        into = [ro.p_hat for (a, b), ro in result.rollouts.items() if b == first]
-        p *= max(into, default=0.0)
-    return p
-
-
-def baseline(result: LearnResult, old: AbstractGraph, cand: Candidate) -> float:
-    """What the candidate's route must beat: the weak edge's estimate, times the best way into
-    its source when the route starts at a vertex the refinement created (so both sides count
-    the same edges)."""
-    p = result.rollouts[cand.edge].p_hat
-    first = cand.route[0][0] if cand.route else None
-    if first is not None and first not in old.vertices:
-        u = cand.witness.get(first)
-        if u is not None and u != old.source:
-            p *= max((ro.p_hat for (a, b), ro in result.rollouts.items() if b == u), default=0.0)
-    return p
-
-
-def weak_edges(
-    result: LearnResult, threshold: float, done: Mapping[EdgeKey, float | None]
-) -> list[EdgeKey]:
-    """Learned edges below ``p`` that were not tried yet, or whose estimate has changed since
-    they were tried (``done``: the estimate then, None if unknown): those on the best path
-    first, then the rest; each group weakest first, ties in path order (the edge that blocks a
-    path is the one to repair)."""
-    weak = [
-        e
-        for e, ro in result.rollouts.items()
-        if ro.p_hat < threshold and (e not in done or _changed(done[e], ro.p_hat))
-    ]
-    path = result.best_path or ()
-    on_path = [(path[i], path[i + 1]) for i in range(len(path) - 1)]
-    first = [e for e in on_path if e in weak]
-    first.sort(key=lambda e: result.rollouts[e].p_hat)  # stable: ties keep path order
-    rest = sorted((e for e in weak if e not in first), key=lambda e: result.rollouts[e].p_hat)
-    return first + rest
-
-
-def _changed(then: float | None, now: float) -> bool:
-    """Whether an edge tried at estimate ``then`` is worth trying again: an accepted step
-    elsewhere changed where its runs start (so its candidates differ); with the same estimate
-    its candidates would be trained again to the same results."""
-    return then is not None and then != now
-
-
-def _no_op(g: AbstractGraph, out: Outcome) -> Outcome:
-    """A candidate whose graph is the current one (e.g. a hull of reached states that covers
-    the whole target) would only re-evaluate the same policies: not worth a training round."""
-    if isinstance(out, Candidate) and out.graph == g:
-        return CannotRefine(out.procedure, out.edge, "the refined graph is the current one")
-    return out
-
-
-def reusable(
-    result: LearnResult, old: AbstractGraph, new: AbstractGraph, train: tuple[EdgeKey, ...]
-) -> dict[EdgeKey, Any]:
-    """Policies whose edge task is unchanged (same safe set, same target region)."""
-    out = {}
-    for e, pol in result.policies.items():
-        if e in train or e not in new.edges:
-            continue
-        if new.edges[e] == old.edges[e] and new.vertices[e[1]] == old.vertices[e[1]]:
-            out[e] = pol
-    return out
 
 
 class RefinementRun:
@@ -260,7 +184,7 @@ class RefinementRun:
         """The first verified candidate reaching ``p``, else the best one that improves ``e``."""
         best: Trial | None = None
         g, result = self.graph, self.result
-        outs = [_no_op(g, o) for o in candidates(g, e, result.rollouts[e], self.config.params)]
+        outs = [no_op(g, o) for o in candidates(g, e, result.rollouts[e], self.config.params)]
         route = self._route_ahead(e, outs)
         for trial in self._trials(outs, route):
             if trial.p_after >= self.config.threshold:
