@@ -362,6 +362,8 @@ def table() -> str:
                 run += f", code {r['commit']}"
             if r["config"].get("workers", 1) > 1:
                 run += f", {r['config']['workers']} workers"
+            if r["config"].get("restarts", 0) > 0:
+                run += f", --restarts {r['config']['restarts']}"
             product = f"{b['product']:.3f}" if b.get("measured") else "-"
             lines.append(
                 f"| {doc['experiment']} | {run} | {_fmt(a)} → {_fmt(b)} | {product} | "
