@@ -228,27 +228,6 @@ def _execute(ctx: _Run, config: RunConfig, resume: bool) -> RefinementRun:
     return refinement
 
 
-def _tried(rows: Any) -> dict[EdgeKey, float | None]:
-    """The ``tried`` field of a checkpoint's state: ``[u, v, estimate]`` per edge (``[u, v]``
-    in checkpoints older than the estimate: such an edge is not tried again)."""
-    out: dict[EdgeKey, float | None] = {}
-    for row in rows if isinstance(rows, list) else [rows]:
-        ok = (
-            isinstance(row, list)
-            and len(row) in (2, 3)
-            and all(isinstance(v, str) for v in row[:2])
-        )
-        if ok and len(row) == 3:
-            ok = isinstance(row[2], int | float) and not isinstance(row[2], bool)
-        if not ok:
-            raise RunDirError(
-                f"state.json: field 'tried' has {row!r}; each entry must be [u, v] or [u, v, "
-                "estimate] (the run directory is damaged: start a new run with another --out)"
-            )
-        out[(row[0], row[1])] = float(row[2]) if len(row) == 3 else None
-    return out
-
-
 def _refine(ctx: _Run, config: RunConfig, resume: bool, executor: Executor) -> RefinementRun:
     run, book, tgt = ctx.run, ctx.book, ctx.tgt
     ckpt = run.checkpoint() if resume else None
@@ -257,7 +236,7 @@ def _refine(ctx: _Run, config: RunConfig, resume: bool, executor: Executor) -> R
     if ckpt is not None and ckpt.phase == "refine":
         book.restore(ckpt.state)
         book.reset_tensorboard()
-        chain, tried = ckpt.chain, _tried(ckpt.state["tried"])
+        chain, tried = ckpt.chain, book.tried(ckpt.state)
         initial = _reevaluate(ctx, ckpt)
     else:
         partial: dict[EdgeKey, EdgePolicy] = {}

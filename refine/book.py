@@ -21,6 +21,7 @@ from refine.learn import LearnConfig, Learner, LearnResult, get_learner
 from refine.learn.callbacks import most_timesteps
 from refine.loop import Attempt
 from refine.parallel import Executor, Job
+from refine.run import RunDirError
 from spectrl.graph import AbstractGraph, EdgeKey
 from verify.export import CertifiedChain
 
@@ -125,6 +126,30 @@ class RunBook:
         self.prior_attempts = list(state.get("attempts", []))
         self.tensorboard = list(state.get("tensorboard", []))
         self.seconds_before = float(state.get("seconds", 0.0))
+
+    @staticmethod
+    def tried(state: dict[str, Any]) -> dict[EdgeKey, float | None]:
+        """The weak edges a checkpoint's state records as tried (see :meth:`state`), with their
+        estimate then; ``[u, v]`` entries (checkpoints older than the estimate) give None, and
+        such an edge is not tried again."""
+        rows = state.get("tried", [])
+        out: dict[EdgeKey, float | None] = {}
+        for row in rows if isinstance(rows, list) else [rows]:
+            ok = (
+                isinstance(row, list)
+                and len(row) in (2, 3)
+                and all(isinstance(v, str) for v in row[:2])
+            )
+            if ok and len(row) == 3:
+                ok = isinstance(row[2], int | float) and not isinstance(row[2], bool)
+            if not ok:
+                raise RunDirError(
+                    f"state.json: field 'tried' has {row!r}; each entry must be [u, v] or [u, "
+                    "v, estimate] (the run directory is damaged: start a new run with another "
+                    "--out)"
+                )
+            out[(row[0], row[1])] = float(row[2]) if len(row) == 3 else None
+        return out
 
     def record(self, label: str, result: LearnResult, timesteps: int | None = None) -> None:
         self.history.append(history_entry(label, result, timesteps))

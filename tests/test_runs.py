@@ -442,10 +442,11 @@ def test_a_spec_of_the_wrong_dimension_for_its_env_is_refused_and_leaves_no_run(
 
 
 def test_the_tried_edges_of_a_checkpoint_are_read_with_their_estimates() -> None:
-    from refine.app import _tried
+    from refine.book import RunBook
     from refine.run import RunDirError
 
-    assert _tried([["u", "v", 0.5], ["v", "w"]]) == {("u", "v"): 0.5, ("v", "w"): None}
+    state = {"tried": [["u", "v", 0.5], ["v", "w"]]}
+    assert RunBook.tried(state) == {("u", "v"): 0.5, ("v", "w"): None}
     for bad in ([["u"]], [["u", "v", "x"]], [["u", 2]], [["u", "v", True]], {"u": "v"}):
         with pytest.raises(RunDirError, match="field 'tried'"):
-            _tried(bad)
+            RunBook.tried({"tried": bad})
