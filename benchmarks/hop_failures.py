@@ -29,54 +29,32 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 UNSTICK = ((2, 4), (3, 8), (5, 5))
 
 
-def rollout(
-    f: Any,
-    pol: Any,
-    task: Any,
-    starts: np.ndarray,
-    horizon: int,
-    seed: int,
-    deterministic: bool,
-    unstick: tuple[int, int] = (0, 0),
-) -> Any:
-    """``run_edge`` with an optional unstick controller in the loop."""
-    from refine.learn.rollouts import make_rollouts
-    from refine.learn.seeding import seeded
+class Unstick:
+    """A policy that takes uniform random actions for ``r`` steps once a run's observation has
+    not changed for ``k`` steps (a blocked move keeps the state), else the policy's own."""
 
-    n, (k, r) = len(starts), unstick
-    rng = np.random.default_rng(seed + 99)
-    with seeded(seed):
-        venv = f.make(
-            n,
-            task=None,
-            starts=starts,
-            target=np.asarray(task.target_point),
-            seed=seed,
-            max_episode_steps=horizon + 1,
-        )
-        obs = np.asarray(venv.reset(), np.float32)
-        S = np.empty((horizon + 1, n, starts.shape[1]))
-        S[0] = f.states(venv)
-        done = task.target.contains(S[0]) | ~task.safe.contains(S[0])
-        still, left, rand, last = np.zeros(n, int), np.zeros(n, int), None, horizon
-        for t in range(1, horizon + 1):
-            act = pol.act(obs, deterministic)
-            if k > 0:
-                rand = np.zeros_like(act) if rand is None else rand
-                new = (left == 0) & (still >= k)
-                rand[new] = rng.uniform(-1, 1, size=(int(new.sum()), *act.shape[1:]))
-                left[new], still[new] = r, 0
-                act[left > 0] = rand[left > 0]
-                left[left > 0] -= 1
-            obs = np.asarray(venv.step(act)[0], np.float32)
-            S[t] = f.states(venv)
-            still = np.where(np.abs(S[t] - S[t - 1]).max(axis=1) > 1e-9, 0, still + 1)
-            done |= task.target.contains(S[t]) | ~task.safe.contains(S[t])
-            if done.all():
-                last = t
-                break
-        venv.close()
-    return make_rollouts(("", ""), S[: last + 1], task.target, task.safe, horizon)
+    def __init__(self, policy: Any, k: int, r: int, seed: int) -> None:
+        self.policy, self.k, self.r = policy, k, r
+        self.rng = np.random.default_rng(seed)
+        self.prev: np.ndarray | None = None
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        act = self.policy.act(obs, deterministic)
+        if self.prev is None:
+            n = len(obs)
+            self.still, self.left = np.zeros(n, int), np.zeros(n, int)
+            self.rand = np.zeros_like(act)
+        else:
+            moved = np.abs(obs - self.prev).max(axis=1) > 0
+            self.still = np.where(moved, 0, self.still + 1)
+        self.prev = obs.copy()
+        new = (self.left == 0) & (self.still >= self.k)
+        self.rand[new] = self.rng.uniform(-1, 1, size=(int(new.sum()), *act.shape[1:]))
+        self.left[new], self.still[new] = self.r, 0
+        on = self.left > 0
+        act[on] = self.rand[on]
+        self.left[on] -= 1
+        return act
 
 
 def describe(ro: Any, task: Any) -> dict[str, Any]:
@@ -102,22 +80,15 @@ def main() -> None:
     a = ap.parse_args()
     import route_chain
 
-    import refine.learn as rl
+    from refine.learn.rollouts import run_edge
     from refine.learn.task import EdgeTask
 
     seen: dict[str, Any] = {}
-    learn = rl.learn
-
-    def keep(g: Any, f: Any, name: str, conf: Any) -> Any:
-        seen.update(g=g, f=f, res=learn(g, f, name, conf))
-        return seen["res"]
-
-    rl.learn = keep  # route_chain imports it at call time
     edge = (a.edge.split(",")[0], a.edge.split(",")[1])
     room = (int(a.room.split(",")[0]), int(a.room.split(",")[1]))
     opts = {"deterministic": False, "stop_at": 0.99, "confirm": 300}
-    chain = route_chain.run(edge, [room], a.seed, a.timesteps, learn_options=opts)
-    g, f, res = seen["g"], seen["f"], seen["res"]
+    chain = route_chain.run(edge, [room], a.seed, a.timesteps, learn_options=opts, keep=seen)
+    g, f, res = seen["graph"], seen["factory"], seen["result"]
     hops = []
     for h in chain["hops"]:
         e = (h[0], h[1])
@@ -127,9 +98,9 @@ def main() -> None:
         for name, det, un in [("sampled", False, (0, 0)), ("deterministic", True, (0, 0))] + [
             (f"unstick{k},{r}", False, (k, r)) for k, r in UNSTICK
         ]:
-            row[name] = describe(
-                rollout(f, res.policies[e], task, starts, ro.horizon, 11, det, un), task
-            )
+            pol = res.policies[e] if un == (0, 0) else Unstick(res.policies[e], *un, seed=110)
+            args = (e, task.target, task.safe, task.target_point, starts, ro.horizon, 11, det)
+            row[name] = describe(run_edge(f, pol, *args), task)
         print(
             json.dumps(
                 {

@@ -48,7 +48,10 @@ def run(
     funnel: bool = False,
     restarts: int = 0,
     learn_options: dict[str, Any] | None = None,
+    keep: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
+    """One chain learned; ``keep``, if given, receives its ``graph``, ``factory`` and
+    learning ``result``."""
     import envs
     from envs.scenarios import spec_for
     from refine.explore import ExploreConfig, explore
@@ -100,6 +103,8 @@ def run(
     )
     t1 = time.perf_counter()
     res = learn(sub, f, "dirl", conf)
+    if keep is not None:
+        keep.update(graph=sub, factory=f, result=res)
     return {
         "edge": list(edge),
         "rooms": [list(r) for r in rooms],
