@@ -133,7 +133,7 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     base = {"n_eval": args.n_eval, "max_refinements": args.max_refinements}
     # a stop is confirmed with as many rollouts as an estimate has
     base["confirm"] = args.n_eval if args.confirm is None else args.confirm
-    for key in ("restarts", "stop_at"):
+    for key in ("restarts", "stop_at", "unstick", "unstick_steps"):
         if getattr(args, key) is not None:
             base[key] = getattr(args, key)
     if args.run_workers > 1:  # where a run's jobs run; its results do not depend on it
@@ -204,6 +204,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--restarts", type=int, default=None, help="retrain a weak edge from new seeds (RunConfig)"
     )
+    ap.add_argument(
+        "--unstick", type=int, default=None, help="random actions once a state is stuck (RunConfig)"
+    )
+    ap.add_argument("--unstick-steps", type=int, default=None, help="(RunConfig)")
     ap.add_argument("--stop-at", type=float, default=None, help="an edge's early stop (RunConfig)")
     ap.add_argument(
         "--confirm", type=int, default=None, help="rollouts confirming a stop (default: --n-eval)"
@@ -364,6 +368,9 @@ def table() -> str:
                 run += f", {r['config']['workers']} workers"
             if r["config"].get("restarts", 0) > 0:
                 run += f", --restarts {r['config']['restarts']}"
+            if r["config"].get("unstick", 0) > 0:
+                c = r["config"]
+                run += f", --unstick {c['unstick']} --unstick-steps {c.get('unstick_steps', 4)}"
             product = f"{b['product']:.3f}" if b.get("measured") else "-"
             lines.append(
                 f"| {doc['experiment']} | {run} | {_fmt(a)} → {_fmt(b)} | {product} | "

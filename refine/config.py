@@ -44,6 +44,7 @@ NONNEGATIVE = (
     "edge_horizon",
     "restarts",
     "confirm",
+    "unstick",
     "workers",
 )
 SHAPINGS = ("center", "region")
@@ -71,6 +72,8 @@ class RunConfig:
     max_refinements: int = _opt(5, "most refinement steps to accept")
     shaping: str = _opt("center", "edge reward: progress to the target's centre, or to the region")
     deterministic: bool = _opt(False, "evaluate with deterministic actions (default: sample)")
+    unstick: int = _opt(0, "random actions once a run's state stays this many steps (0: off)")
+    unstick_steps: int = _opt(4, "how many random actions --unstick takes")
     patience: int = _opt(0, "stop an edge after this many checks without improvement (0: never)")
     restarts: int = _opt(0, "retrain an edge short of --stop-at from new seeds")
     stop_at: float = _opt(0.99, "a DiRL edge stops training once its check estimate reaches this")
@@ -90,7 +93,7 @@ class RunConfig:
             raise _error(f"unknown learner {self.learner!r}; known: {list(LEARNERS)}")
         if self.shaping not in SHAPINGS:
             raise _error(f"unknown shaping {self.shaping!r}; known: {list(SHAPINGS)}")
-        for key in ("timesteps", "n_eval", "threads"):
+        for key in ("timesteps", "n_eval", "threads", "unstick_steps"):
             if getattr(self, key) < 1:
                 raise _error(f"{key} must be >= 1, got {getattr(self, key)}")
         for key in NONNEGATIVE:
@@ -107,7 +110,7 @@ class RunConfig:
                 raise _error(f"{key} must be in (0, 1], got {getattr(self, key)}")
 
     def learn_config(self, *, log_dir: str | None = None, progress: bool = False) -> LearnConfig:
-        from refine.learn import LearnConfig, get_config
+        from refine.learn import LearnConfig, Unstick, get_config
 
         ppo: Any = self.ppo
         if self.threads != 1:
@@ -128,6 +131,7 @@ class RunConfig:
             restarts=self.restarts,
             stop_at=self.stop_at,
             confirm=self.confirm,
+            unstick=Unstick(self.unstick, self.unstick_steps) if self.unstick else None,
         )
 
     def refine_config(self) -> RefineConfig:

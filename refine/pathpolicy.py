@@ -23,6 +23,7 @@ from envs.types import FloatArray
 from refine.chainfile import read_chain
 from refine.learn import EdgePolicy, load_policies, run_path
 from refine.learn.path import PathRollouts
+from refine.learn.unstick import Unstick, unsticker
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
 from spectrl.pathfollow import PathFollower
@@ -56,6 +57,8 @@ class PathPolicy:
         self.config = config
         self.horizon = max(p.horizon for p in self.policies.values())
         self.deterministic = bool(config.get("deterministic", False))
+        after = int(config.get("unstick", 0))
+        self.unstick = Unstick(after, int(config.get("unstick_steps", 4))) if after else None
         self._observe = self._observer()
         self.reset()
 
@@ -81,6 +84,8 @@ class PathPolicy:
             [self.horizon] * len(e),
             1,
         )
+        space = self.policies[self.edges[0]].model.action_space
+        self._free = unsticker(self.unstick, 1, space, int(self.config.get("seed", 0)))
 
     @property
     def edge(self) -> EdgeKey | None:
@@ -120,9 +125,11 @@ class PathPolicy:
         i = min(int(self.follow.segment[0]), len(self.edges) - 1)
         e = self.edges[i]
         det = self.deterministic if deterministic is None else deterministic
-        act: NDArray[np.float32] = self.policies[e].act(self._policy_obs(feats, state, e), det)[0]
+        act: NDArray[np.float32] = self.policies[e].act(self._policy_obs(feats, state, e), det)
+        if self._free is not None:
+            act = self._free(state[None], act)
         self.follow.tick()
-        return act
+        return act[0]
 
     # -- many episodes on the run's environment -----------------------------------------------
     def rollout(
@@ -149,7 +156,16 @@ class PathPolicy:
             try:
                 tps = {e: p.target_point for e, p in self.policies.items()}
                 ro = run_path(
-                    factory, self.graph, self.path, self.policies, tps, n, seed, self.horizon, det
+                    factory,
+                    self.graph,
+                    self.path,
+                    self.policies,
+                    tps,
+                    n,
+                    seed,
+                    self.horizon,
+                    det,
+                    self.unstick,
                 )
             finally:
                 close = getattr(factory, "close", None)

@@ -32,6 +32,7 @@ from refine.learn.session import Session
 from refine.learn.stats import wilson_interval
 from refine.learn.task import EdgeTask, target_point
 from refine.learn.trainer import EdgeTrainer, TrainedEdge, train_edge
+from refine.learn.unstick import Unstick
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey
 
@@ -85,6 +86,7 @@ __all__ = [
     "PathRollouts",
     "Session",
     "TrainedEdge",
+    "Unstick",
     "best_path",
     "edge_outcome",
     "edge_seed",

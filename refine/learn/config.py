@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from refine.learn.ppo import PPOConfig, get_config
+from refine.learn.unstick import Unstick
 from spectrl.errors import LearnError
 
 
@@ -40,6 +41,8 @@ class LearnConfig:
       ``n_path_eval``: end-to-end runs of the path policy (0: skip).
     * ``edge_horizon``: steps per edge (default: the factory's horizon).
     * ``deterministic``: evaluate with the policies' deterministic actions.
+    * ``unstick``: in checks, estimates and end-to-end runs, random actions for a run whose
+      state has stopped changing (:class:`~refine.learn.unstick.Unstick`; ``None``: never).
     * reward shaping: ``reach_bonus``, ``unsafe_penalty``, ``progress_scale`` (see
       :mod:`refine.learn.task`).
     * ``progress``: a tqdm bar; ``log_dir``: TensorBoard scalars (per-edge success).
@@ -59,6 +62,7 @@ class LearnConfig:
     n_path_eval: int = 1000
     edge_horizon: int | None = None
     deterministic: bool = True
+    unstick: Unstick | None = None
     reach_bonus: float = 10.0
     unsafe_penalty: float = -10.0
     progress_scale: float = 1.0
@@ -98,4 +102,5 @@ class LearnConfig:
     def to_json(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d["ppo"] = self.ppo_config.to_json()
+        d["unstick"] = None if self.unstick is None else dataclasses.asdict(self.unstick)
         return d

@@ -79,6 +79,7 @@ def evaluate(
         job.seed(salt),
         job.config.deterministic,
         job.prefix,
+        job.config.unstick,
     )
 
 

@@ -13,6 +13,7 @@ from envs.types import BoolArray, FloatArray
 from refine.learn.rollouts import BatchPolicy
 from refine.learn.seeding import seeded
 from refine.learn.stats import wilson_interval
+from refine.learn.unstick import Unstick, unsticker
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey, satisfies
 from spectrl.pathfollow import PathFollower
@@ -55,10 +56,12 @@ def run_path(
     seed: int,
     edge_horizon: int,
     deterministic: bool = True,
+    unstick: Unstick | None = None,
 ) -> PathRollouts:
     """Run the path policy ``n`` times from ``factory.initial_states``. Each edge gets at most
     ``edge_horizon`` steps; a run stops when the path is complete, an edge times out or a state
-    leaves the current edge's safe set (and is not in its target)."""
+    leaves the current edge's safe set (and is not in its target). ``unstick``: as for
+    :func:`~refine.learn.rollouts.run_edge`."""
     edges = path_edges(path)
     if not edges:
         raise LearnError("a path policy needs a path with at least one edge")
@@ -83,6 +86,7 @@ def run_path(
         try:
             venv.reset()
             S[0] = factory.states(venv)
+            free = unsticker(unstick, n, venv.action_space, seed)
             for t in range(total + 1):
                 end[follow.observe(S[t])] = t
                 if not follow.alive.any() or t == total:
@@ -93,7 +97,7 @@ def run_path(
                     m = follow.on(i)
                     if m.any():
                         act[m] = policies[e].act(obs[m], deterministic)
-                venv.step(act)
+                venv.step(act if free is None else free(S[t], act))
                 S[t + 1] = factory.states(venv)
                 follow.tick()
         finally:

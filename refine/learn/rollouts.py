@@ -20,6 +20,7 @@ from envs.edge import BatchPolicy, EdgeEnvFactory, Prefix, ReplayEdgeEnvFactory
 from envs.types import BoolArray, FloatArray
 from refine.learn.seeding import seeded
 from refine.learn.stats import wilson_interval
+from refine.learn.unstick import Unstick, unsticker
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
 from spectrl.regions import Region
@@ -159,12 +160,14 @@ def run_edge(
     seed: int,
     deterministic: bool = True,
     replay: Prefix | None = None,
+    unstick: Unstick | None = None,
 ) -> EdgeRollouts:
     """Roll the edge policy out from each row of ``starts`` (one env per start, batched) for at
     most ``horizon`` steps; stops early once every run has reached or left the safe set.
     ``replay``: for a replaying factory (:class:`~envs.edge.ReplayEdgeEnvFactory`),
     start each env by replaying this prefix instead (``starts`` then only gives the number of
-    runs and the dimension; the trajectories start where the replay handed over)."""
+    runs and the dimension; the trajectories start where the replay handed over). ``unstick``:
+    random actions for a run whose state has stopped changing (:mod:`refine.learn.unstick`)."""
     starts = np.asarray(starts, dtype=np.float64)
     n = len(starts)
     if n < 1:
@@ -190,8 +193,11 @@ def run_edge(
             S[0] = factory.states(venv)
             done = target.contains(S[0]) | ~safe.contains(S[0])
             last = horizon
+            free = unsticker(unstick, n, venv.action_space, seed)
             for t in range(1, horizon + 1):
                 act = policy.act(obs, deterministic)
+                if free is not None:
+                    act = free(S[t - 1], act)
                 out = venv.step(act)
                 obs = np.asarray(out[0], dtype=np.float32)
                 S[t] = factory.states(venv)

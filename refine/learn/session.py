@@ -340,6 +340,7 @@ class Session:
             edge_seed(self.config.seed, ("", ""), "path"),
             self.horizon,
             self.config.deterministic,
+            self.config.unstick,
         )
         self.eval_steps += sum(len(t) - 1 for t in e2e.trajectories)
         return e2e
