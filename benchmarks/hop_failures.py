@@ -1,8 +1,9 @@
 """What the failing runs of a learned RouteRefine chain do, and whether the way its hops are run
 changes that: one chain of hundred learned as in ``route_chain.py`` (sampled actions, confirmed
 stops), then every hop rolled out 1000 times from the same start states with its sampled
-actions, its deterministic actions, and sampled actions with an "unstick" controller (random
-actions for ``r`` steps once the state has not moved for ``k`` steps). For each: the success,
+actions, its deterministic actions, and sampled actions with the toolkit's unstick controller
+(``refine.learn.Unstick``: random actions for ``r`` steps once the state has not moved for
+``k`` steps). For each: the success,
 how many failures left the safe set or timed out, and for the failures their end state and
 closest approach to the hop's target.
 
@@ -29,34 +30,6 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 UNSTICK = ((2, 4), (3, 8), (5, 5))
 
 
-class Unstick:
-    """A policy that takes uniform random actions for ``r`` steps once a run's observation has
-    not changed for ``k`` steps (a blocked move keeps the state), else the policy's own."""
-
-    def __init__(self, policy: Any, k: int, r: int, seed: int) -> None:
-        self.policy, self.k, self.r = policy, k, r
-        self.rng = np.random.default_rng(seed)
-        self.prev: np.ndarray | None = None
-
-    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        act = self.policy.act(obs, deterministic)
-        if self.prev is None:
-            n = len(obs)
-            self.still, self.left = np.zeros(n, int), np.zeros(n, int)
-            self.rand = np.zeros_like(act)
-        else:
-            moved = np.abs(obs - self.prev).max(axis=1) > 0
-            self.still = np.where(moved, 0, self.still + 1)
-        self.prev = obs.copy()
-        new = (self.left == 0) & (self.still >= self.k)
-        self.rand[new] = self.rng.uniform(-1, 1, size=(int(new.sum()), *act.shape[1:]))
-        self.left[new], self.still[new] = self.r, 0
-        on = self.left > 0
-        act[on] = self.rand[on]
-        self.left[on] -= 1
-        return act
-
-
 def describe(ro: Any, task: Any) -> dict[str, Any]:
     fail = np.flatnonzero(~ro.success)
     ends = [ro.trajectories[j] for j in fail]
@@ -80,6 +53,7 @@ def main() -> None:
     a = ap.parse_args()
     import route_chain
 
+    from refine.learn import Unstick
     from refine.learn.rollouts import run_edge
     from refine.learn.task import EdgeTask
 
@@ -98,9 +72,9 @@ def main() -> None:
         for name, det, un in [("sampled", False, (0, 0)), ("deterministic", True, (0, 0))] + [
             (f"unstick{k},{r}", False, (k, r)) for k, r in UNSTICK
         ]:
-            pol = res.policies[e] if un == (0, 0) else Unstick(res.policies[e], *un, seed=110)
+            rule = None if un == (0, 0) else Unstick(*un)
             args = (e, task.target, task.safe, task.target_point, starts, ro.horizon, 11, det)
-            row[name] = describe(run_edge(f, pol, *args), task)
+            row[name] = describe(run_edge(f, res.policies[e], *args, unstick=rule), task)
         print(
             json.dumps(
                 {
