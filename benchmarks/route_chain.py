@@ -12,6 +12,7 @@ run, with the load average: the machine is shared).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -49,6 +50,7 @@ def run(
     restarts: int = 0,
     learn_options: dict[str, Any] | None = None,
     keep: dict[str, Any] | None = None,
+    ahead: bool = False,
 ) -> dict[str, Any]:
     """One chain learned; ``keep``, if given, receives its ``graph``, ``factory`` and
     learning ``result``."""
@@ -79,6 +81,8 @@ def run(
     wps = np.array([b[0][0] for b in boxes_])
     halves = np.array([b[0][1] for b in boxes_])
     cand = route_refine(g, edge, wps, halves)
+    if ahead:  # each waypoint also holds every later box: an overshooting run has reached it
+        boxes_ = [[b for later in boxes_[k:] for b in later] for k in range(len(boxes_))]
     if any(len(b) > 1 for b in boxes_):
         from refine.procedures import route_refine_boxes
 
@@ -102,7 +106,20 @@ def run(
         **(learn_options or {}),
     )
     t1 = time.perf_counter()
-    res = learn(sub, f, "dirl", conf)
+    points = {w: boxes_[k][0][0] for k, w in enumerate(v for _, v in chain[:-1])}
+    real = EdgeTask.from_graph.__func__  # type: ignore[attr-defined]
+
+    def aimed(cls: Any, graph: Any, e: Any, bounds: Any = None, **params: Any) -> Any:
+        t = real(cls, graph, e, bounds, **params)
+        if not ahead or e[1] not in points:
+            return t
+        return dataclasses.replace(t, target_point=np.asarray(points[e[1]], np.float64))
+
+    EdgeTask.from_graph = classmethod(aimed)  # type: ignore[method-assign,assignment]
+    try:
+        res = learn(sub, f, "dirl", conf)
+    finally:
+        EdgeTask.from_graph = classmethod(real)  # type: ignore[method-assign,assignment]
     if keep is not None:
         keep.update(graph=sub, factory=f, result=res)
     return {
@@ -111,6 +128,7 @@ def run(
         "seed": seed,
         "timesteps_per_edge": timesteps,
         "restarts": restarts,
+        "ahead": ahead,
         "learn_options": learn_options or {},
         "exploration_steps": route.steps,
         "waypoints": np.round(wps, 2).tolist(),
@@ -145,6 +163,7 @@ def main() -> None:
     ap.add_argument("--label", default="")
     ap.add_argument("--funnel", action="store_true", help="branch the first waypoints")
     ap.add_argument("--restarts", type=int, default=0, help="retrain weak hops from new seeds")
+    ap.add_argument("--ahead", action="store_true", help="each waypoint holds the later boxes")
     ap.add_argument("--stochastic", action="store_true", help="evaluate with sampled actions")
     ap.add_argument("--stop-at", type=float, default=0.98, help="a hop's early stop")
     ap.add_argument("--confirm", type=int, default=0, help="rollouts confirming a hop's stop")
@@ -154,7 +173,7 @@ def main() -> None:
     rooms = [(int(r.split(",")[0]), int(r.split(",")[1])) for r in a.room.split(";")]
     row = {
         "label": a.label,
-        **run((u, v), rooms, a.seed, a.timesteps, a.funnel, a.restarts, _options(a)),
+        **run((u, v), rooms, a.seed, a.timesteps, a.funnel, a.restarts, _options(a), None, a.ahead),
     }
     print(json.dumps(row), flush=True)
     doc = json.loads(a.out.read_text()) if a.out.exists() else {"rows": []}
