@@ -151,7 +151,12 @@ def run(
 
 def _options(a: argparse.Namespace) -> dict[str, Any]:
     """The LearnConfig options of the command line."""
-    return {"deterministic": not a.stochastic, "stop_at": a.stop_at, "confirm": a.confirm}
+    return {
+        "deterministic": not a.stochastic,
+        "stop_at": a.stop_at,
+        "confirm": a.confirm,
+        "shaping": a.shaping,
+    }
 
 
 def main() -> None:
@@ -164,6 +169,7 @@ def main() -> None:
     ap.add_argument("--funnel", action="store_true", help="branch the first waypoints")
     ap.add_argument("--restarts", type=int, default=0, help="retrain weak hops from new seeds")
     ap.add_argument("--ahead", action="store_true", help="each waypoint holds the later boxes")
+    ap.add_argument("--shaping", default="region", choices=("region", "center"))
     ap.add_argument("--stochastic", action="store_true", help="evaluate with sampled actions")
     ap.add_argument("--stop-at", type=float, default=0.98, help="a hop's early stop")
     ap.add_argument("--confirm", type=int, default=0, help="rollouts confirming a hop's stop")
