@@ -349,6 +349,8 @@ def collect(run_dir: Path) -> dict[str, Any]:
 
 
 def table() -> str:
+    from refine.config import RunConfig
+
     lines = [
         "| experiment | run | end-to-end before → after | product after | accepted | s |",
         "|---|---|---|---|---|---|",
@@ -369,8 +371,8 @@ def table() -> str:
             if r["config"].get("restarts", 0) > 0:
                 run += f", --restarts {r['config']['restarts']}"
             if r["config"].get("unstick", 0) > 0:
-                c = r["config"]
-                run += f", --unstick {c['unstick']} --unstick-steps {c.get('unstick_steps', 4)}"
+                steps = r["config"].get("unstick_steps", RunConfig.unstick_steps)
+                run += f", --unstick {r['config']['unstick']} --unstick-steps {steps}"
             product = f"{b['product']:.3f}" if b.get("measured") else "-"
             lines.append(
                 f"| {doc['experiment']} | {run} | {_fmt(a)} → {_fmt(b)} | {product} | "

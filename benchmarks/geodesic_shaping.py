@@ -25,7 +25,6 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
-from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +35,7 @@ from scipy.sparse.csgraph import dijkstra
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from refine.learn.task import EdgeTask  # noqa: E402
 from refine.waypoints import Sight, _dense, _offsets  # noqa: E402
@@ -98,6 +98,12 @@ def geodesic(sight: Sight, target: Region) -> Field:
     return Field(np.asarray(sight.lo), np.asarray(sight.fine), grid.base, out)
 
 
+def _fields(t: EdgeTask) -> dict[str, Any]:
+    """The constructor arguments of ``t``, its shaping "region" (the distance is overridden)."""
+    keys = ("edge", "target", "safe", "target_point", "reach_bonus", "unsafe_penalty")
+    return {k: getattr(t, k) for k in (*keys, "progress_scale")} | {"shaping": "region"}
+
+
 @dataclass(frozen=True, eq=False)
 class GeoTask(EdgeTask):
     field_: Field | None = field(default=None)
@@ -110,23 +116,13 @@ class GeoTask(EdgeTask):
 def run(
     edge: tuple[str, str], rooms: list[tuple[int, int]], seed: int, timesteps: int, modes: list[str]
 ) -> dict[str, Any]:
-    import envs
-    from envs.scenarios import spec_for
+    from route_chain import chain_graph, retasked, setup
+
     from refine.explore import ExploreConfig, explore, waypoint_boxes
     from refine.learn import LearnConfig, learn
     from refine.procedures import route_refine, route_refine_boxes
-    from spectrl.graph import AbstractGraph
 
-    g = spec_for("hundred").compile()
-    boxes = [(np.array(r) * 10.0 + 1.0, np.array(r) * 10.0 + 7.0) for r in rooms]
-    src = Region.boxes(
-        ([Fraction(int(v)) for v in lo], [Fraction(int(v)) for v in hi]) for lo, hi in boxes
-    )
-    f = envs.edge_env_factory("hundred", initial=src)
-    task = EdgeTask.from_graph(g, edge, f.bounds, shaping="region")
-    rng = np.random.default_rng(seed)
-    which = rng.integers(len(boxes), size=50)
-    starts = np.array([rng.uniform(*boxes[k]) for k in which])
+    g, src, f, task, starts = setup(edge, rooms, seed)
     cfg = ExploreConfig()
     route = explore(f, task, [s[None] for s in starts], cfg, seed)
     assert route is not None, "exploration found no route"
@@ -145,53 +141,23 @@ def run(
         "timesteps_per_edge": timesteps,
         "modes": {},
     }
-    real = EdgeTask.from_graph.__func__  # type: ignore[attr-defined]
     for mode in modes:
         chain = list(cand.route) if mode.startswith("hops") else [edge]
-        graph = cand.graph if mode.startswith("hops") else g
-        sub = AbstractGraph(
-            2,
-            {v: (src if v == edge[0] else graph.vertices[v]) for e in chain for v in e},
-            {e: graph.edges[e] for e in chain},
-            edge[0],
-            frozenset({edge[1]}),
-        )
+        sub = chain_graph(cand.graph if mode.startswith("hops") else g, chain, edge, src)
         fields = {e: geodesic(sight, sub.vertices[e[1]]) for e in chain} if "geo" in mode else {}
-
-        def patched(
-            cls: Any, graph: Any, e: Any, bounds: Any = None, fields: Any = fields, **params: Any
-        ) -> Any:
-            t = real(cls, graph, e, bounds, **params)
-            if e not in fields:
-                return t
-            return GeoTask(
-                t.edge,
-                t.target,
-                t.safe,
-                t.target_point,
-                t.reach_bonus,
-                t.unsafe_penalty,
-                t.progress_scale,
-                "region",
-                field_=fields[e],
-            )
-
-        EdgeTask.from_graph = classmethod(patched)  # type: ignore[method-assign,assignment]
-        try:
-            conf = LearnConfig(
-                edge_timesteps=timesteps,
-                n_eval=300,
-                n_path_eval=300,
-                seed=seed,
-                deterministic=False,
-                stop_at=0.99,
-                confirm=300,
-                shaping="center",
-            )
-            t0 = time.perf_counter()
+        conf = LearnConfig(
+            edge_timesteps=timesteps,
+            n_eval=300,
+            n_path_eval=300,
+            seed=seed,
+            deterministic=False,
+            stop_at=0.99,
+            confirm=300,
+            shaping="center",
+        )
+        t0 = time.perf_counter()
+        with retasked(lambda t, fs=fields: GeoTask(**_fields(t), field_=fs[t.edge]), fields):
             res = learn(sub, f, "dirl", conf)
-        finally:
-            EdgeTask.from_graph = classmethod(real)  # type: ignore[method-assign,assignment]
         out["modes"][mode] = {
             "hops": [
                 [a, b, None if (a, b) not in res.rollouts else round(res.rollouts[(a, b)].p_hat, 3)]

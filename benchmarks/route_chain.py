@@ -17,6 +17,8 @@ import json
 import os
 import sys
 import time
+from collections.abc import Callable, Container, Iterator
+from contextlib import contextmanager
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -41,6 +43,60 @@ def _boxes(route: Any, task: Any, starts: np.ndarray, cfg: Any) -> tuple[list[An
     return [[(w, half)] for w in wps], {}
 
 
+def setup(
+    edge: tuple[str, str], rooms: list[tuple[int, int]], seed: int
+) -> tuple[Any, Any, Any, Any, np.ndarray]:
+    """Hundred's graph, the source region of ``rooms``, a factory starting there, the edge's
+    task and 50 start states drawn uniformly from the rooms."""
+    import envs
+    from envs.scenarios import spec_for
+    from refine.learn.task import EdgeTask
+    from spectrl.regions import Region
+
+    g = spec_for("hundred").compile()
+    boxes = [(np.array(r) * 10.0 + 1.0, np.array(r) * 10.0 + 7.0) for r in rooms]
+    src = Region.boxes(
+        ([Fraction(int(v)) for v in lo], [Fraction(int(v)) for v in hi]) for lo, hi in boxes
+    )
+    f = envs.edge_env_factory("hundred", initial=src)
+    task = EdgeTask.from_graph(g, edge, f.bounds, shaping="region")
+    rng = np.random.default_rng(seed)
+    which = rng.integers(len(boxes), size=50)
+    starts = np.array([rng.uniform(*boxes[k]) for k in which])
+    return g, src, f, task, starts
+
+
+def chain_graph(graph: Any, chain: list[Any], edge: tuple[str, str], src: Any) -> Any:
+    """The graph of ``chain`` alone (from ``edge``'s source, whose region is ``src``)."""
+    from spectrl.graph import AbstractGraph
+
+    return AbstractGraph(
+        2,
+        {v: (src if v == edge[0] else graph.vertices[v]) for e in chain for v in e},
+        {e: graph.edges[e] for e in chain},
+        edge[0],
+        frozenset({edge[1]}),
+    )
+
+
+@contextmanager
+def retasked(change: Callable[[Any], Any], edges: Container[Any]) -> Iterator[None]:
+    """Inside, the learners' task of each edge in ``edges`` is ``change(task)``."""
+    from refine.learn.task import EdgeTask
+
+    real = EdgeTask.from_graph.__func__  # type: ignore[attr-defined]
+
+    def changed(cls: Any, graph: Any, e: Any, bounds: Any = None, **params: Any) -> Any:
+        t = real(cls, graph, e, bounds, **params)
+        return change(t) if e in edges else t
+
+    EdgeTask.from_graph = classmethod(changed)  # type: ignore[method-assign,assignment]
+    try:
+        yield
+    finally:
+        EdgeTask.from_graph = classmethod(real)  # type: ignore[method-assign,assignment]
+
+
 def run(
     edge: tuple[str, str],
     rooms: list[tuple[int, int]],
@@ -54,25 +110,11 @@ def run(
 ) -> dict[str, Any]:
     """One chain learned; ``keep``, if given, receives its ``graph``, ``factory`` and
     learning ``result``."""
-    import envs
-    from envs.scenarios import spec_for
     from refine.explore import ExploreConfig, explore
     from refine.learn import LearnConfig, learn
-    from refine.learn.task import EdgeTask
     from refine.procedures import Candidate, route_refine
-    from spectrl.graph import AbstractGraph
-    from spectrl.regions import Region
 
-    g = spec_for("hundred").compile()
-    boxes = [(np.array(r) * 10.0 + 1.0, np.array(r) * 10.0 + 7.0) for r in rooms]
-    src = Region.boxes(
-        ([Fraction(int(v)) for v in lo], [Fraction(int(v)) for v in hi]) for lo, hi in boxes
-    )
-    f = envs.edge_env_factory("hundred", initial=src)
-    task = EdgeTask.from_graph(g, edge, f.bounds, shaping="region")
-    rng = np.random.default_rng(seed)
-    which = rng.integers(len(boxes), size=50)
-    starts = np.array([rng.uniform(*boxes[k]) for k in which])
+    g, src, f, task, starts = setup(edge, rooms, seed)
     cfg = ExploreConfig(funnel=True) if funnel else ExploreConfig()
     t0 = time.perf_counter()
     route = explore(f, task, [s[None] for s in starts], cfg, seed)
@@ -90,13 +132,7 @@ def run(
     assert isinstance(cand, Candidate)
     explore_s = time.perf_counter() - t0
     chain = [e for e in cand.route]
-    sub = AbstractGraph(
-        2,
-        {v: (src if v == edge[0] else cand.graph.vertices[v]) for e in chain for v in e},
-        {e: cand.graph.edges[e] for e in chain},
-        edge[0],
-        frozenset({edge[1]}),
-    )
+    sub = chain_graph(cand.graph, chain, edge, src)
     conf = LearnConfig(
         edge_timesteps=timesteps,
         n_eval=300,
@@ -106,20 +142,11 @@ def run(
         **(learn_options or {}),
     )
     t1 = time.perf_counter()
-    points = {w: boxes_[k][0][0] for k, w in enumerate(v for _, v in chain[:-1])}
-    real = EdgeTask.from_graph.__func__  # type: ignore[attr-defined]
-
-    def aimed(cls: Any, graph: Any, e: Any, bounds: Any = None, **params: Any) -> Any:
-        t = real(cls, graph, e, bounds, **params)
-        if not ahead or e[1] not in points:
-            return t
-        return dataclasses.replace(t, target_point=np.asarray(points[e[1]], np.float64))
-
-    EdgeTask.from_graph = classmethod(aimed)  # type: ignore[method-assign,assignment]
-    try:
+    # a waypoint that also holds later boxes is still aimed at its own box's centre
+    points = {w: boxes_[k][0][0] for k, w in enumerate(v for _, v in chain[:-1])} if ahead else {}
+    aims = {e: np.asarray(points[e[1]], np.float64) for e in chain if e[1] in points}
+    with retasked(lambda t: dataclasses.replace(t, target_point=aims[t.edge]), aims):
         res = learn(sub, f, "dirl", conf)
-    finally:
-        EdgeTask.from_graph = classmethod(real)  # type: ignore[method-assign,assignment]
     if keep is not None:
         keep.update(graph=sub, factory=f, result=res)
     return {

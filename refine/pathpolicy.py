@@ -21,9 +21,10 @@ from numpy.typing import NDArray
 
 from envs.types import FloatArray
 from refine.chainfile import read_chain
+from refine.config import RunConfig
 from refine.learn import EdgePolicy, load_policies, run_path
 from refine.learn.path import PathRollouts
-from refine.learn.unstick import Unstick, unsticker
+from refine.learn.unstick import unsticker
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
 from spectrl.pathfollow import PathFollower
@@ -57,8 +58,12 @@ class PathPolicy:
         self.config = config
         self.horizon = max(p.horizon for p in self.policies.values())
         self.deterministic = bool(config.get("deterministic", False))
-        after = int(config.get("unstick", 0))
-        self.unstick = Unstick(after, int(config.get("unstick_steps", 4))) if after else None
+        # an export from before --unstick has neither option: the run's defaults
+        options = RunConfig(
+            unstick=int(config.get("unstick", RunConfig.unstick)),
+            unstick_steps=int(config.get("unstick_steps", RunConfig.unstick_steps)),
+        )
+        self.unstick = options.learn_config().unstick
         self._observe = self._observer()
         self.reset()
 
