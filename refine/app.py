@@ -23,6 +23,7 @@ from envs.edge import EdgeEnvFactory
 from refine.book import LabelledLearner, RunBook
 from refine.config import DEFAULT_SCENARIO, RESUMABLE, RunConfig, default_out
 from refine.learn import EdgePolicy, LearnResult
+from refine.learn.plan import chain_switches
 from refine.learn.policy import edge_tag
 from refine.logs import run_log
 from refine.loop import AcceptedStep, Attempt, RefinementRun, RunHooks
@@ -319,7 +320,12 @@ def _reevaluate(ctx: _Run, ckpt: Checkpoint) -> LearnResult:
         len(ckpt.policies),
     )
     ctx.learner.label = f"resume-step{k}"
-    result = ctx.learner.learn(ckpt.chain.current, ctx.tgt.factory, reuse=ckpt.policies)
+    result = ctx.learner.learn(
+        ckpt.chain.current,
+        ctx.tgt.factory,
+        reuse=ckpt.policies,
+        switches=chain_switches(ckpt.chain.steps),
+    )
     last = ctx.book.history[-1] if ctx.book.history else None
     if last is not None and (last["end_to_end"], last["product"]) != (
         result.end_to_end_p,

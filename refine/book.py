@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,7 @@ from envs.edge import EdgeEnvFactory
 from refine.config import RunConfig
 from refine.learn import LearnConfig, Learner, LearnResult, get_learner
 from refine.learn.callbacks import most_timesteps
+from refine.learn.plan import Switch
 from refine.loop import Attempt
 from refine.parallel import Executor, Job
 from refine.run import RunDirError
@@ -51,10 +52,11 @@ class LabelledLearner:
         reuse: Mapping[EdgeKey, Any] | None = None,
         on_edge: Any = None,
         label: str | None = None,
+        switches: Sequence[Switch] = (),
     ) -> LearnResult:
         name = label or self.label
         out = self._learner(name).learn(
-            graph, factory, reuse=reuse, on_edge=on_edge, executor=self.executor
+            graph, factory, reuse=reuse, on_edge=on_edge, executor=self.executor, switches=switches
         )
         self.labels.append(name)
         return out
@@ -66,10 +68,12 @@ class LabelledLearner:
         *,
         reuse: Mapping[EdgeKey, Any] | None = None,
         label: str | None = None,
+        switches: Sequence[Switch] = (),
     ) -> Job[LearnResult]:
         name = label or self.label
         self.labels.append(name)
-        return dataclasses.replace(self._learner(name).job(graph, factory, reuse=reuse), name=name)
+        job = self._learner(name).job(graph, factory, reuse=reuse, switches=switches)
+        return dataclasses.replace(job, name=name)
 
     def _learner(self, label: str) -> Learner:
         cfg = self.config
@@ -100,6 +104,8 @@ def history_entry(label: str, result: LearnResult, timesteps: int | None = None)
         "product": result.product,
         "product_ci": list(result.product_ci),
         "best_path": list(result.best_path) if result.best_path else None,
+        # the chains a switch sends a share of the runs along (the path policy needs them)
+        "switches": [s.to_json() for s in (result.plan.switches if result.plan else [])],
         "timesteps": result.total_timesteps if timesteps is None else timesteps,
         "edges": [[a, b, ro.p_hat, ro.n] for (a, b), ro in sorted(result.rollouts.items())],
     }

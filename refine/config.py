@@ -78,6 +78,7 @@ class RunConfig:
     restarts: int = _opt(0, "retrain an edge short of --stop-at from new seeds")
     stop_at: float = _opt(0.99, "a DiRL edge stops training once its check estimate reaches this")
     confirm: int = _opt(300, "DiRL: rollouts that must confirm a check at --stop-at (0: none)")
+    branches: int = _opt(1, "RouteRefine: up to this many chains, one per group of start states")
     avoid_k: int = _opt(10, "AvoidRefine's tail length k")
     margin: float = _opt(0.5, "grow each hull by this much (sound: intersected with the original)")
     seed: int = _opt(0, "makes the run reproducible")
@@ -93,7 +94,7 @@ class RunConfig:
             raise _error(f"unknown learner {self.learner!r}; known: {list(LEARNERS)}")
         if self.shaping not in SHAPINGS:
             raise _error(f"unknown shaping {self.shaping!r}; known: {list(SHAPINGS)}")
-        for key in ("timesteps", "n_eval", "threads", "unstick_steps"):
+        for key in ("timesteps", "n_eval", "threads", "unstick_steps", "branches"):
             if getattr(self, key) < 1:
                 raise _error(f"{key} must be >= 1, got {getattr(self, key)}")
         for key in NONNEGATIVE:
@@ -135,6 +136,7 @@ class RunConfig:
         )
 
     def refine_config(self) -> RefineConfig:
+        from refine.explore import ExploreConfig
         from refine.loop import RefineConfig
         from refine.procedures import Params
 
@@ -142,6 +144,7 @@ class RunConfig:
             threshold=self.threshold,
             params=Params(avoid_k=self.avoid_k, margin=self.margin),
             max_refinements=self.max_refinements,
+            explore=ExploreConfig(branches=self.branches),
             seed=self.seed,
         )
 

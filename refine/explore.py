@@ -28,9 +28,7 @@ from envs.edge import EdgeEnvFactory, replays
 from envs.types import FloatArray
 from refine.funnel import Box, funnel
 from refine.learn.task import EdgeTask
-from refine.procedures import CannotRefine, Outcome, route_refine_boxes
 from refine.waypoints import FINE, Cell, Hops, Sight, plan, spread
-from spectrl.graph import AbstractGraph, EdgeKey
 
 
 @dataclass(frozen=True)
@@ -44,7 +42,9 @@ class ExploreConfig:
     and sight needs the space around it. ``off_path``: how many explored cells off the route
     may be waypoints too (more is slower to place). ``funnel``: where the first waypoint is
     not in sight of every start state, branch the first waypoints (:mod:`refine.funnel`; it
-    needs a learner with ``shaping = "region"``)."""
+    needs a learner with ``shaping = "region"``). ``branches``: up to this many parallel
+    chains, one per group of start states that see a first waypoint (:mod:`refine.routing`;
+    1: one chain), each group at least ``min_group`` of the start states."""
 
     steps: int = 1_000_000
     batch: int = 256
@@ -56,6 +56,8 @@ class ExploreConfig:
     polish: int = 16
     off_path: int = 150
     funnel: bool = False
+    branches: int = 1
+    min_group: float = 0.1
 
 
 @dataclass
@@ -197,8 +199,29 @@ def explore(
                 picked = [cells[int(k)] for k in rng.integers(len(cells), size=config.batch)]
                 _round(factory, task, archive, picked, config, rng, stop=False)
                 steps += config.batch * config.walk
+            if config.branches > 1:  # groups are found by sight among the start states
+                steps += _around_starts(factory, task, archive, trajectories, config, rng)
             return Route(found, archive, steps)
     return None
+
+
+def _around_starts(
+    factory: EdgeEnvFactory,
+    task: EdgeTask,
+    archive: Archive,
+    trajectories: list[FloatArray],
+    config: ExploreConfig,
+    rng: np.random.Generator,
+) -> int:
+    """``polish`` more rounds of walks from the start states' cells: the search heads for the
+    target, so space around starts far from it is explored along a few runs only, and sight
+    between start states needs it. Returns the steps taken."""
+    firsts = np.array([np.asarray(z, np.float64)[0] for z in trajectories])
+    cells = list(dict.fromkeys(c for c in archive.cells(firsts) if c in archive.rep))
+    for _ in range(config.polish):
+        picked = [cells[int(k)] for k in rng.integers(len(cells), size=config.batch)]
+        _round(factory, task, archive, picked, config, rng, stop=False)
+    return config.polish * config.batch * config.walk
 
 
 def _round(
@@ -350,11 +373,11 @@ def place_waypoints(
     at explored cells near the start states or near the path."""
     sources = path[:1] if starts is None or len(starts) == 0 else spread(starts, 32)
     goal = None if task is None else task.target.contains
-    extra = _near(route, sources, path, off_path)
+    extra = near_cells(route, sources, path, off_path)
     return plan(route.archive.sight(), path, max_hop, half, sources, goal, extra)
 
 
-def _near(route: Route, sources: FloatArray, path: FloatArray, n: int) -> FloatArray:
+def near_cells(route: Route, sources: FloatArray, path: FloatArray, n: int) -> FloatArray:
     """Explored cells' representatives off the path that could be waypoints: within the
     bounding box of ``sources`` (one cell wider on every side: a first waypoint the start
     states share) or within a cell of a path point (e.g. on a door's axis in front of it); at
@@ -371,34 +394,6 @@ def _near(route: Route, sources: FloatArray, path: FloatArray, n: int) -> FloatA
         by_path[chunk] = np.any(np.all(gap, axis=2), axis=1)
     out = reps[by_starts | by_path]
     return spread(out, n) if len(out) else out
-
-
-def explore_refine(
-    g: AbstractGraph,
-    e: EdgeKey,
-    trajectories: list[FloatArray],
-    factory: EdgeEnvFactory,
-    config: ExploreConfig,
-    seed: int,
-) -> Outcome:
-    """RouteRefine for ``e``: explore for a route from the edge's own start states, shorten it,
-    and place waypoints on it (:func:`refine.procedures.route_refine`)."""
-    if getattr(factory, "bounds", None) is None or replays(factory):
-        return CannotRefine(
-            "route_refine", e, "the environment cannot start runs at given states within bounds"
-        )
-    task = EdgeTask.from_graph(g, e, factory.bounds, shaping="region")
-    route = explore(factory, task, trajectories, config, seed)
-    if route is None:
-        return CannotRefine(
-            "route_refine",
-            e,
-            f"exploration found no route into β({e[1]}) within β({e[0]}→{e[1]}) "
-            f"in {config.steps} steps",
-        )
-    starts = np.array([np.asarray(z, np.float64)[0] for z in trajectories])
-    boxes, details = waypoint_boxes(route, task, starts, config)
-    return route_refine_boxes(g, e, boxes, details)
 
 
 def waypoint_boxes(

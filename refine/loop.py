@@ -19,16 +19,18 @@ attempt and accepted step (a run directory checkpoints there).
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from envs.edge import EdgeEnvFactory
 from refine.attempts import AcceptedStep, Attempt, Trial
-from refine.explore import ExploreConfig, explore_refine
+from refine.explore import ExploreConfig
 from refine.learn import LearnResult, edge_seed
+from refine.learn.plan import Switch, candidate_switch, chain_switches
 from refine.parallel import Executor, Job, JobFailed, SerialExecutor
 from refine.procedures import Candidate, CannotRefine, Outcome, Params, candidates
+from refine.routing import explore_refine
 from refine.scoring import baseline, no_op, reusable, route_success, weak_edges
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
@@ -70,6 +72,7 @@ class LearnerLike(Protocol):
         *,
         reuse: Mapping[EdgeKey, Any] | None = None,
         label: str | None = None,
+        switches: Sequence[Switch] = (),
     ) -> LearnResult: ...
 
     def job(
@@ -79,6 +82,7 @@ class LearnerLike(Protocol):
         *,
         reuse: Mapping[EdgeKey, Any] | None = None,
         label: str | None = None,
+        switches: Sequence[Switch] = (),
     ) -> Job[LearnResult]:
         """The same learn call as a job for an executor (needed only with workers > 1)."""
         ...
@@ -173,7 +177,10 @@ class RefinementRun:
             trial.attempt.p_before,
             trial.p_after,
         )
-        self.chain.add(cand.graph, cand.witness, trial.report, step.info())
+        info = step.info()
+        if "switch" in cand.details:  # the path policy needs it wherever the export goes
+            info["switch"] = cand.details["switch"]
+        self.chain.add(cand.graph, cand.witness, trial.report, info)
         self.result = trial.result
         self.steps.append(step)
         report(self.log, f"after step {step.index}", self.result)
@@ -234,7 +241,13 @@ class RefinementRun:
         # the route that is missing starts where the runs fail
         runs = [t for t, ok in zip(ro.trajectories, ro.success, strict=True) if not ok]
         return explore_refine(
-            self.graph, e, runs or list(ro.trajectories), self.factory, self.config.explore, seed
+            self.graph,
+            e,
+            runs or list(ro.trajectories),
+            self.factory,
+            self.config.explore,
+            seed,
+            starts=ro.starts,
         )
 
     def _route_ahead(self, e: EdgeKey, outs: list[Outcome]) -> _Pending | CannotRefine | None:
@@ -319,17 +332,15 @@ class RefinementRun:
         def reuse(p: _Pending) -> dict[EdgeKey, Any]:
             return reusable(result, g, p.cand.graph, p.cand.train)
 
+        def kw(p: _Pending) -> dict[str, Any]:
+            sw = [*chain_switches(self.chain.steps), *candidate_switch(p.cand)]
+            return {"reuse": reuse(p), "label": p.label, "switches": sw}
+
         if self.executor is None or isinstance(self.executor, SerialExecutor):
-            return [
-                self.learner.learn(p.cand.graph, self.factory, reuse=reuse(p), label=p.label)
-                for p in todo
-            ]
+            return [self.learner.learn(p.cand.graph, self.factory, **kw(p)) for p in todo]
         if len(todo) > 1:
             self.log(f"  training {len(todo)} candidates at once on {self.executor.describe()}")
-        jobs = [
-            self.learner.job(p.cand.graph, self.factory, reuse=reuse(p), label=p.label)
-            for p in todo
-        ]
+        jobs = [self.learner.job(p.cand.graph, self.factory, **kw(p)) for p in todo]
         return self.executor.map(jobs)
 
     def _settle(self, b: _Pending | CannotRefine) -> Trial | None:
@@ -345,7 +356,7 @@ class RefinementRun:
             att.failure = f"training failed: {res}"
             self.log(f"  {cand.procedure}: {att.failure} (the run goes on)")
         elif res is not None:
-            att.p_after = route_success(res, cand.route, self.graph)
+            att.p_after = route_success(res, cand.route, self.graph, candidate_switch(cand))
             att.timesteps = res.total_timesteps
             att.seconds = att.verify_seconds + res.total_seconds
             self.log(
@@ -373,6 +384,9 @@ def report(log: Log, when: str, r: LearnResult) -> None:
     lo, hi = r.end_to_end_ci
     plo, phi = r.product_ci
     path = " -> ".join(r.best_path) if r.best_path else "none"
+    for sw in r.plan.switches if r.plan else []:
+        shares = ", ".join(f"{s:.2f}" for s in r.shares.get(sw.at, []))
+        path += f" (at {sw.at}: {len(sw.chains)} chains by start state, shares {shares})"
     log(
         f"[{when}] best path {path}; product of edge estimates {r.product:.3f} "
         f"[{plo:.3f}, {phi:.3f}]; end-to-end success {r.end_to_end_p:.3f} [{lo:.3f}, {hi:.3f}]"

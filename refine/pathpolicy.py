@@ -24,6 +24,7 @@ from refine.chainfile import read_chain
 from refine.config import RunConfig
 from refine.learn import EdgePolicy, load_policies, run_path
 from refine.learn.path import PathRollouts
+from refine.learn.plan import Plan, Switch
 from refine.learn.unstick import unsticker
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
@@ -48,9 +49,15 @@ class PathPolicy:
         spec: Spec,
         target: str,
         config: dict[str, Any],
+        switches: tuple[Switch, ...] = (),
     ) -> None:
         self.graph, self.path, self.spec, self.target = graph, path, spec, target
-        self.edges: list[EdgeKey] = [(path[i], path[i + 1]) for i in range(len(path) - 1)]
+        bad = [s.at for s in switches if not s.holds(graph)]
+        if bad:
+            raise AutoSpecError(f"the switches at {bad} name edges that are not in the graph")
+        #: the best path, and at each switch the chain each run's state selects
+        self.plan = Plan.along(path, switches)
+        self.edges, self._first, self._next = self.plan.follow()
         missing = [e for e in self.edges if e not in policies]
         if missing:
             raise AutoSpecError(f"no saved policy for the edges {missing} of the best path")
@@ -81,16 +88,24 @@ class PathPolicy:
 
     # -- one observation at a time ------------------------------------------------------------
     def reset(self) -> None:
-        """Start a new episode on the first edge of the path."""
+        """Start a new episode on the first edge of the path (of the chain the first state
+        selects, where the path starts at a switch)."""
+        self.follow = self._follower(None)
+        space = self.policies[self.edges[0]].model.action_space
+        self._free = unsticker(self.unstick, 1, space, int(self.config.get("seed", 0)))
+        self._started = False
+
+    def _follower(self, state: FloatArray | None) -> PathFollower:
         e = self.edges
-        self.follow = PathFollower(
+        start = None if self._first is None or state is None else self._first(state[None])
+        return PathFollower(
             [self.graph.vertices[v] for _, v in e],
             [self.graph.edges[x] for x in e],
             [self.horizon] * len(e),
             1,
+            self._next,
+            start,
         )
-        space = self.policies[self.edges[0]].model.action_space
-        self._free = unsticker(self.unstick, 1, space, int(self.config.get("seed", 0)))
 
     @property
     def edge(self) -> EdgeKey | None:
@@ -126,6 +141,8 @@ class PathPolicy:
         """The action for one observation; hands over to the next edge when the state enters
         its target. After the path is complete (or failed) the last edge's policy keeps acting."""
         feats, state = self.features(obs)
+        if not self._started:  # a switch at the source picks its chain by the first state
+            self.follow, self._started = self._follower(state), True
         self.follow.observe(state[None])
         i = min(int(self.follow.segment[0]), len(self.edges) - 1)
         e = self.edges[i]
@@ -163,7 +180,7 @@ class PathPolicy:
                 ro = run_path(
                     factory,
                     self.graph,
-                    self.path,
+                    self.plan,
                     self.policies,
                     tps,
                     n,
@@ -224,6 +241,10 @@ def load_policy(run_dir: str | Path) -> PathPolicy:
         raise AutoSpecError(f"{d}: the run found no path from the source to a final vertex")
     if chain.spec is None:
         raise AutoSpecError(f"{d}/certified.json records no spec")
+    try:
+        switches = tuple(Switch.from_json(s) for s in final.get("switches") or [])
+    except AutoSpecError as exc:
+        raise AutoSpecError(f"{d}/summary.json: final.switches: {exc}") from exc
     return PathPolicy(
         chain.final,
         tuple(path),
@@ -231,4 +252,5 @@ def load_policy(run_dir: str | Path) -> PathPolicy:
         chain.spec,
         str(chain.meta.get("target", "")),
         chain.meta,
+        switches,
     )

@@ -360,7 +360,7 @@ def or_refine(
 
 
 # ---------------------------------------------------------------------------- RouteRefine
-def _grid(x: np.ndarray) -> list[Fraction]:
+def grid(x: np.ndarray) -> list[Fraction]:
     """Coordinates on a 1/1000 grid: short rationals for z3 (docs/DESIGN.md §3)."""
     return [Fraction(round(float(v) * 1000), 1000) for v in x]
 
@@ -400,7 +400,7 @@ def route_refine_boxes(
     chain = [u]
     for i, pieces in enumerate(boxes):
         w = g.replace(vertices=V).fresh_name(f"{u}~{v}.{i + 1}")
-        polys = [Polytope.box(_grid(c - r), _grid(c + r)) for c, r in pieces]
+        polys = [Polytope.box(grid(c - r), grid(c + r)) for c, r in pieces]
         V[w] = Region(g.dim, tuple(p.intersect(b) for b in polys for p in safe.pieces))
         h[w] = None
         chain.append(w)

@@ -4,19 +4,35 @@ over to a candidate's graph."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
+
 from refine.learn import LearnResult
+from refine.learn.plan import Switch
 from refine.procedures import Candidate, CannotRefine, Outcome
 from spectrl.graph import AbstractGraph, EdgeKey
 
 
 def route_success(
-    result: LearnResult, route: tuple[EdgeKey, ...], old: AbstractGraph | None = None
+    result: LearnResult,
+    route: tuple[EdgeKey, ...],
+    old: AbstractGraph | None = None,
+    switch: Sequence[Switch] = (),
 ) -> float:
     """Product of the route's edge estimates. A route that starts at a vertex the refinement
-    created (PastRefine's ``u*``) must first be entered: its best incoming edge counts too."""
+    created (PastRefine's ``u*``) must first be entered: its best incoming edge counts too. A
+    route of parallel chains (``switch``) counts each chain by the share of runs it takes."""
+    if switch:
+        sw = switch[0]
+        shares = result.shares.get(sw.at, np.zeros(len(sw.chains)))
+        est = result.estimates
+        chains = [
+            math.prod(est.get((c[i], c[i + 1]), 0.0) for i in range(len(c) - 1)) for c in sw.chains
+        ]
+        return float(sum(float(s) * p for s, p in zip(shares, chains, strict=True)))
     p = 1.0
     for e in route:
         ro = result.rollouts.get(e)
@@ -53,8 +69,7 @@ def weak_edges(
         for e, ro in result.rollouts.items()
         if ro.p_hat < threshold and (e not in done or changed(done[e], ro.p_hat))
     ]
-    path = result.best_path or ()
-    on_path = [(path[i], path[i + 1]) for i in range(len(path) - 1)]
+    on_path = result.plan.edges if result.plan is not None else []
     first = [e for e in on_path if e in weak]
     first.sort(key=lambda e: result.rollouts[e].p_hat)  # stable: ties keep path order
     rest = sorted((e for e in weak if e not in first), key=lambda e: result.rollouts[e].p_hat)

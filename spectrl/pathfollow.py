@@ -5,12 +5,14 @@ A path ``u0 → u1 → … → uk`` is followed edge by edge: a run on edge ``i`
 "completion" reading of :mod:`spectrl.semantics`), fails when a state leaves the current
 edge's safe set first, and times out after the edge's horizon. Both the end-to-end evaluation
 of a path policy and the environments that replay a prefix path policy use this machine, so
-they agree on when an edge is done.
+they agree on when an edge is done. A plan that branches (each run takes the edge its state
+selects at a vertex, :mod:`refine.learn.plan`) is the same machine with the edges in any order
+and a ``successor`` that names each run's next edge.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,7 +27,9 @@ class PathFollower:
 
     ``segment[j]`` is the edge run ``j`` is on (``k`` once complete), ``seg_steps[j]`` the
     steps it has spent on it; ``alive``/``completed`` say whether it is still following and
-    whether it finished the path.
+    whether it finished the path. ``successor(edges, states)``: the edge each run goes on to
+    from the edge it completed (``k``: the run is complete; default the next in order);
+    ``start``: the edge each run starts on (default 0).
     """
 
     def __init__(
@@ -34,6 +38,8 @@ class PathFollower:
         safes: Sequence[Region],
         horizons: Sequence[int],
         n: int,
+        successor: Callable[[IntArray, NDArray[np.float64]], IntArray] | None = None,
+        start: IntArray | None = None,
     ) -> None:
         if not (len(targets) == len(safes) == len(horizons)):
             raise LearnError("a path needs one target, safe set and horizon per edge")
@@ -41,7 +47,12 @@ class PathFollower:
         self.safes = list(safes)
         self.horizons = np.asarray(horizons, dtype=np.int64)
         self.k = len(self.targets)
-        self.segment: IntArray = np.zeros(n, dtype=np.int64)
+        self.successor = successor
+        self.segment: IntArray = (
+            np.zeros(n, dtype=np.int64) if start is None else np.array(start, dtype=np.int64)
+        )
+        if len(self.segment) != n:
+            raise LearnError(f"start names {len(self.segment)} runs' edges; there are {n} runs")
         self.seg_steps: IntArray = np.zeros(n, dtype=np.int64)
         self.alive: BoolArray = np.ones(n, dtype=bool)
         self.completed: BoolArray = np.zeros(n, dtype=bool)
@@ -67,7 +78,10 @@ class PathFollower:
                 m = self.on(i)
                 if m.any():
                     moved |= m & self.targets[i].contains(states)
-            self.segment += moved
+            if self.successor is None:
+                self.segment += moved
+            elif moved.any():
+                self.segment[moved] = self.successor(self.segment[moved], states[moved])
             self.seg_steps[moved] = 0
             fin = self.alive & (self.segment >= self.k)
             self.completed |= fin

@@ -3,20 +3,17 @@ candidate that passes verification, and environments that cannot restore a state
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from envs.adapters import edge_env_factory
 from envs.gym_replay import GymReplayFactory
 from envs.scenarios import spec_for
-from refine.explore import (
-    ExploreConfig,
-    explore,
-    explore_refine,
-    place_waypoints,
-    shortcut,
-)
+from refine.explore import ExploreConfig, explore, place_waypoints, shortcut
 from refine.learn import EdgeTask
 from refine.procedures import Candidate, CannotRefine
+from refine.routing import explore_refine
 from refine.waypoints import seen_by
 from verify import decide_subset
 from verify.witness import verify_step
@@ -81,3 +78,36 @@ def test_a_factory_that_cannot_restore_states_is_refused() -> None:
     )
     out = explore_refine(g, e, trajs, replay, SMALL, seed=0)
     assert isinstance(out, CannotRefine) and "cannot start runs" in out.reason
+
+
+def test_branches_give_one_verified_chain_per_group_of_start_states() -> None:
+    """A source of two rooms with a room between them: no first waypoint is in sight of
+    both, so each room's start states get their own chain, and the witness still holds."""
+    from refine.learn.plan import candidate_switch
+    from spectrl.graph import AbstractGraph
+    from spectrl.regions import Region
+    from verify.witness import verify_step
+
+    src = Region(2, Region.box([1, 1], [7, 7]).pieces + Region.box([21, 1], [27, 7]).pieces)
+    V = {"S": src, "T": Region.box([11, 21], [17, 27])}
+    g = AbstractGraph(2, V, {("S", "T"): Region.universe(2)}, "S", frozenset({"T"}))
+    f = edge_env_factory("dirl9", initial=src)
+    starts = f.initial_states(np.random.default_rng(0), 24)
+    cfg = dataclasses.replace(SMALL, branches=3)
+    out = explore_refine(g, ("S", "T"), [s[None] for s in starts], f, cfg, seed=0)
+    assert isinstance(out, Candidate), out
+    (sw,) = candidate_switch(out)
+    assert sw.at == "S" and len(sw.chains) == 2 and sw.holds(out.graph)
+    # a group per room: the anchors of each chain lie in one room
+    rooms = {frozenset((a[:, 0] > 14).tolist()) for a in sw.anchors}
+    assert rooms == {frozenset({True}), frozenset({False})}
+    assert all(c[0] == "S" and c[-1] == "T" and len(c) >= 3 for c in sw.chains)
+    assert set(out.train) == sw.edges and ("S", "T") not in out.graph.edges
+    assert all(out.witness[v] is None for c in sw.chains for v in c[1:-1])
+    # each chain's anchors are start states, every anchor in one group only
+    anchors = np.vstack(sw.anchors)
+    assert len(np.unique(anchors, axis=0)) == len(anchors) and src.contains(anchors).all()
+    assert verify_step(g, out.graph, out.witness, 20_000).ok
+    # one chain only (the default) where branching is off
+    one = explore_refine(g, ("S", "T"), [s[None] for s in starts], f, SMALL, seed=0)
+    assert isinstance(one, Candidate) and candidate_switch(one) == []

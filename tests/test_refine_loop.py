@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import refine.loop as loop
+from refine.learn.plan import Plan
 from refine.loop import RefineConfig, autospec
 from refine.procedures import Candidate
 from spectrl.graph import AbstractGraph, EdgeKey
@@ -24,6 +25,10 @@ class FakeRollouts:
     reach_index: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     exit_index: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
+    @property
+    def starts(self) -> np.ndarray:
+        return np.array([t[0] for t in self.trajectories]).reshape(len(self.trajectories), 2)
+
 
 @dataclass
 class FakeResult:
@@ -37,6 +42,15 @@ class FakeResult:
     end_to_end_ci: tuple[float, float] = (0.0, 1.0)
     total_timesteps: int = 0
     total_seconds: float = 0.0
+    shares: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def plan(self) -> Plan | None:
+        return None if self.best_path is None else Plan.linear(self.graph, self.best_path)
+
+    @property
+    def estimates(self) -> dict[EdgeKey, float]:
+        return {e: r.p_hat for e, r in self.rollouts.items()}
 
 
 class FakeLearner:
@@ -185,3 +199,48 @@ def test_a_candidate_that_changes_nothing_is_not_trained(monkeypatch: pytest.Mon
     out = autospec(g, object(), FakeLearner(fake_learn), cfg, logs.append)  # type: ignore[arg-type]
     assert len(calls) == 1 and out.attempts == []  # the coarse learning only
     assert any("the refined graph is the current one" in line for line in logs)
+
+
+def test_an_accepted_branch_step_records_its_switch_and_later_learning_gets_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from refine.learn.plan import chain_switches
+    from refine.routing import branch_refine
+    from refine.waypoints import Hops
+
+    g, e = _graph(), ("START", "GOAL")
+
+    def hops(p: list[float]) -> Hops:
+        return Hops(np.array([p]), np.full((1, 2), 0.5), (1.0, 1.0), (1.0, 1.0))
+
+    groups = [
+        (np.array([[0.5, 0.5]]), hops([4.0, 1.0])),
+        (np.array([[1.5, 1.5]]), hops([1.0, 4.0])),
+    ]
+    cand = branch_refine(g, e, groups, {"hop_sight": [0.5]})
+    assert isinstance(cand, Candidate)
+    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [])
+    monkeypatch.setattr(loop, "explore_refine", lambda *a, **k: cand)
+    given: list[Any] = []
+
+    class Learner(FakeLearner):
+        def learn(self, graph: AbstractGraph, factory: object, **kw: Any) -> Any:
+            given.append(list(kw.get("switches", ())))
+            return self.outcome(graph)
+
+    def outcome(graph: AbstractGraph) -> FakeResult:
+        if graph is g:
+            ro = FakeRollouts(0.2, (np.zeros((2, 2)),), np.zeros(1, bool))
+            return FakeResult(g, {e: ro}, ("START", "GOAL"))
+        # the first chain serves 0.75 of the runs at 1.0, the second 0.25 at 0.6
+        est = {k: (0.6 if k[0] == "START" and ".b2." in k[1] else 1.0) for k in graph.edges}
+        rollouts = {k: FakeRollouts(p) for k, p in est.items()}
+        path = (cand.details["switch"]["chains"][0][0], *cand.details["switch"]["chains"][0][1:])
+        return FakeResult(graph, rollouts, path, shares={"START": np.array([0.75, 0.25])})
+
+    run = autospec(g, object(), Learner(outcome), RefineConfig(max_refinements=1), lambda s: None)  # type: ignore[arg-type]
+    assert [s.procedure for s in run.steps] == ["route_refine"]
+    assert run.attempts[-1].p_after == pytest.approx(0.75 + 0.25 * 0.6)
+    (sw,) = chain_switches(run.chain.steps)
+    assert sw.chains == tuple(tuple(c) for c in cand.details["switch"]["chains"])
+    assert given[0] == [] and [s.at for s in given[-1]] == ["START"]

@@ -14,7 +14,7 @@ scenarios: ``envs.edge_env_factory(name)``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from envs.edge import EdgeEnvFactory
@@ -24,6 +24,7 @@ from refine.learn.dirl import DiRL
 from refine.learn.jobs import EdgeJob, evaluate
 from refine.learn.lsts import LSTS
 from refine.learn.path import PathRollouts, run_path
+from refine.learn.plan import Plan, Switch, best_plan
 from refine.learn.policy import EdgePolicy, load_policies, save_policies
 from refine.learn.ppo import FAST, PAPER, PPOConfig, get_config, set_threads
 from refine.learn.result import LearnResult, best_path, edge_seed
@@ -59,11 +60,13 @@ def learn(
     reuse: Mapping[EdgeKey, EdgePolicy] | None = None,
     seed: int | None = None,
     on_edge: Callable[[EdgeKey, EdgePolicy], None] | None = None,
+    switches: Sequence[Switch] = (),
     **kwargs: Any,
 ) -> LearnResult:
-    """Run a learner on ``graph``; see :class:`LearnConfig` for the settings."""
+    """Run a learner on ``graph``; see :class:`LearnConfig` for the settings and
+    :class:`Switch` for chains that each serve a share of a vertex's runs."""
     return get_learner(learner, config, **kwargs).learn(
-        graph, factory, reuse=reuse, seed=seed, on_edge=on_edge
+        graph, factory, reuse=reuse, seed=seed, on_edge=on_edge, switches=switches
     )
 
 
@@ -84,10 +87,13 @@ __all__ = [
     "Learner",
     "PPOConfig",
     "PathRollouts",
+    "Plan",
     "Session",
+    "Switch",
     "TrainedEdge",
     "Unstick",
     "best_path",
+    "best_plan",
     "edge_outcome",
     "edge_seed",
     "evaluate",

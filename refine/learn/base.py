@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import copy
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
 from envs.edge import EdgeEnvFactory
 from refine.learn.config import LearnConfig
+from refine.learn.plan import Switch, live_switches
 from refine.learn.policy import EdgePolicy
 from refine.learn.result import LearnResult
 from refine.learn.session import Session
@@ -37,13 +38,15 @@ class Learner(ABC):
         on_edge: Callable[[EdgeKey, EdgePolicy], None] | None = None,
         label: str | None = None,
         executor: Executor | None = None,
+        switches: Sequence[Switch] = (),
     ) -> LearnResult:
         """Learn edge policies for ``graph``. ``reuse``: already trained policies for some
         edges, which are re-evaluated from the new start distributions but not trained.
         ``on_edge(edge, policy)`` is called after each newly trained edge (to checkpoint it).
         ``label`` names the call: its TensorBoard logs go to ``log_dir/label``. ``executor``
         trains the edges that are independent of each other at once (DiRL: a vertex's
-        out-edges), with the same results."""
+        out-edges), with the same results. ``switches``: chains that each serve a share of a
+        vertex's runs (:mod:`refine.learn.plan`; those no longer in ``graph`` are ignored)."""
         cfg = self.config if seed is None else self.config.replace(seed=seed)
         if label and cfg.log_dir is not None:
             cfg = cfg.replace(log_dir=f"{cfg.log_dir}/{label}")
@@ -52,7 +55,7 @@ class Learner(ABC):
                 raise LearnError(
                     f"reused policy for {e[0]!r} -> {e[1]!r}: not an edge of the graph"
                 )
-        session = Session(self.name, graph, factory, cfg)
+        session = Session(self.name, graph, factory, cfg, live_switches(graph, switches))
         session.on_edge = on_edge
         session.executor = executor
         self._run(session, dict(reuse or {}))
@@ -65,6 +68,7 @@ class Learner(ABC):
         *,
         reuse: Mapping[EdgeKey, EdgePolicy] | None = None,
         label: str | None = None,
+        switches: Sequence[Switch] = (),
     ) -> Job[LearnResult]:
         """This learn call as a job for :mod:`refine.parallel` (a worker process or a Ray
         task), with no progress bar: workers share one terminal. It gives what :meth:`learn`
@@ -75,7 +79,7 @@ class Learner(ABC):
             label or f"{self.name} on {len(graph.edges)} edges",
             learn_in_job,
             (quiet, graph, Shared(factory)),
-            {"reuse": dict(reuse or {}), "label": label},
+            {"reuse": dict(reuse or {}), "label": label, "switches": tuple(switches)},
         )
 
     @abstractmethod
@@ -89,6 +93,7 @@ def learn_in_job(
     *,
     reuse: Mapping[EdgeKey, EdgePolicy],
     label: str | None,
+    switches: Sequence[Switch] = (),
 ) -> LearnResult:
     """What a :meth:`Learner.job` runs, wherever it runs."""
-    return learner.learn(graph, factory, reuse=reuse, label=label)
+    return learner.learn(graph, factory, reuse=reuse, label=label, switches=switches)

@@ -17,7 +17,10 @@ class DiRL(Learner):
     not-yet-finished ``v`` from the states reached at ``u`` by ``u``'s best incoming edge (the
     initial states at the source), estimate ``P(u → v)`` from ``n_eval`` rollouts and relax
     ``cost(v) = cost(u) - log P(u → v)``; stop when a final vertex is popped. Vertices whose
-    incoming edges all have estimate 0 are never expanded."""
+    incoming edges all have estimate 0 are never expanded. The chains of a switch
+    (:mod:`refine.learn.plan`) are all trained: each serves its own share of the runs, so
+    the edge into a vertex another chain reached first is trained too, and once a final vertex
+    is popped the chains' vertices still waiting are expanded before the search stops."""
 
     name = "dirl"
 
@@ -28,16 +31,26 @@ class DiRL(Learner):
         finished: set[str] = set()
         heap: list[tuple[float, str]] = [(0.0, g.source)]
         session.set_starts(g.source, None)
+        chained = {e for sw in session.switches.values() for e in sw.edges}
+        on_chain = {a for a, _ in chained}
+        ended = False  # a final vertex was popped: only the chains are finished
         while heap:
             c, u = heapq.heappop(heap)
-            if u in finished:
+            if u in finished or (ended and u not in on_chain):
                 continue
             finished.add(u)
             if u != g.source:
                 session.set_starts(u, session.rollouts[parent[u]].reached_states, parent[u])
             if u in g.finals:
-                break
-            edges = [(u, v) for v in sorted(g.successors(u)) if v not in finished]
+                ended = True
+                if not any(v in on_chain and v not in finished for _, v in heap):
+                    break
+                continue
+            edges = [
+                (u, v)
+                for v in sorted(g.successors(u))
+                if (u, v) in chained or (v not in finished and not ended)
+            ]
             session.train_ahead([e for e in edges if e not in reuse])
             for e in edges:
                 v = e[1]

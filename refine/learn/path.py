@@ -10,6 +10,7 @@ import numpy as np
 
 from envs.edge import EdgeEnvFactory
 from envs.types import BoolArray, FloatArray
+from refine.learn.plan import Plan
 from refine.learn.rollouts import BatchPolicy
 from refine.learn.seeding import seeded
 from refine.learn.stats import wilson_interval
@@ -49,7 +50,7 @@ def path_edges(path: Sequence[str]) -> list[EdgeKey]:
 def run_path(
     factory: EdgeEnvFactory,
     graph: AbstractGraph,
-    path: Sequence[str],
+    path: Sequence[str] | Plan,
     policies: Mapping[EdgeKey, BatchPolicy],
     target_points: Mapping[EdgeKey, FloatArray],
     n: int,
@@ -61,8 +62,10 @@ def run_path(
     """Run the path policy ``n`` times from ``factory.initial_states``. Each edge gets at most
     ``edge_horizon`` steps; a run stops when the path is complete, an edge times out or a state
     leaves the current edge's safe set (and is not in its target). ``unstick``: as for
-    :func:`~refine.learn.rollouts.run_edge`."""
-    edges = path_edges(path)
+    :func:`~refine.learn.rollouts.run_edge`. A :class:`~refine.learn.plan.Plan` routes each
+    run at its switches by its state; ``target_points`` then holds every edge of the plan."""
+    plan = path if isinstance(path, Plan) else Plan.linear(graph, path) if path else None
+    edges, first, successor = plan.follow() if plan is not None else ([], None, None)
     if not edges:
         raise LearnError("a path policy needs a path with at least one edge")
     for e in edges:
@@ -74,9 +77,17 @@ def run_path(
     rng = np.random.default_rng(seed)
     starts = np.asarray(factory.initial_states(rng, n), dtype=np.float64)
     tps = np.array([np.asarray(target_points[e], np.float64) for e in edges])
-    total = edge_horizon * k
+    assert plan is not None
+    total = edge_horizon * plan.depth
     targets = [graph.vertices[e[1]] for e in edges]
-    follow = PathFollower(targets, [graph.edges[e] for e in edges], [edge_horizon] * k, n)
+    follow = PathFollower(
+        targets,
+        [graph.edges[e] for e in edges],
+        [edge_horizon] * k,
+        n,
+        successor,
+        None if first is None else first(starts),
+    )
     end = np.full(n, total, dtype=np.int64)
     S = np.empty((total + 1, n, starts.shape[1]))
     with seeded(seed):  # the policies' action draws depend on this run alone
@@ -104,4 +115,4 @@ def run_path(
             venv.close()
     trajs = tuple(np.array(S[: int(end[j]) + 1, j]) for j in range(n))
     sat = np.array([satisfies(graph, z) for z in trajs], dtype=bool)
-    return PathRollouts(tuple(path), trajs, sat, follow.completed.copy())
+    return PathRollouts(plan.main_path, trajs, sat, follow.completed.copy())

@@ -12,9 +12,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from envs.types import FloatArray
 from refine.learn.config import LearnConfig
 from refine.learn.path import PathRollouts
+from refine.learn.plan import Plan
 from refine.learn.policy import EdgePolicy, save_policies
 from refine.learn.rollouts import EdgeRollouts
 from spectrl.atomic import atomic_write_text
@@ -52,6 +55,10 @@ class LearnResult:
     total_seconds: float
     reused: frozenset[EdgeKey] = frozenset()
     history: list[dict[str, Any]] = field(default_factory=list)
+    #: the best path with its switches (``None`` with ``best_path``); ``shares``: per switch,
+    #: the share of its vertex's start states each chain takes
+    plan: Plan | None = None
+    shares: dict[str, FloatArray] = field(default_factory=dict)
 
     @property
     def estimates(self) -> dict[EdgeKey, float]:
@@ -73,6 +80,10 @@ class LearnResult:
         return {
             "learner": self.learner,
             "best_path": None if self.best_path is None else list(self.best_path),
+            "switches": [
+                {**s.to_json(), "shares": self.shares.get(s.at, np.zeros(0)).round(4).tolist()}
+                for s in (self.plan.switches if self.plan else [])
+            ],
             "product": self.product,
             "product_ci": list(self.product_ci),
             "end_to_end": self.end_to_end_p,

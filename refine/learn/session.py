@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -27,7 +27,8 @@ from refine.learn.callbacks import (
 )
 from refine.learn.config import LearnConfig
 from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
-from refine.learn.path import PathRollouts, path_edges, run_path
+from refine.learn.path import PathRollouts, run_path
+from refine.learn.plan import Plan, Switch, best_plan, plan_value
 from refine.learn.policy import EdgePolicy, edge_tag
 from refine.learn.ppo import set_threads
 from refine.learn.result import LearnResult, best_path, edge_seed
@@ -52,7 +53,12 @@ class Session:
     """One learning run: trains and evaluates edges, keeps the books."""
 
     def __init__(
-        self, learner: str, graph: AbstractGraph, factory: EdgeEnvFactory, config: LearnConfig
+        self,
+        learner: str,
+        graph: AbstractGraph,
+        factory: EdgeEnvFactory,
+        config: LearnConfig,
+        switches: Mapping[str, Switch] | None = None,
     ) -> None:
         if graph.dim != factory.state_dim:
             raise LearnError(
@@ -63,6 +69,8 @@ class Session:
             raise LearnError(f"the graph has a cycle {graph.find_cycle()}")
         self.learner = learner
         self.graph = graph
+        #: per vertex, the switch whose chains its runs take by their state (§7b)
+        self.switches = {u: w for u, w in (switches or {}).items() if w.holds(graph)}
         self.factory = factory
         self.config = config
         #: called with every newly trained edge policy once it is evaluated (checkpointing)
@@ -159,14 +167,30 @@ class Session:
         """The edge as a job, starting where its source's runs start."""
         u = edge[0]
         source = u == self.graph.source
+        pool = None if source else self.starts[u]
+        sw = self.switches.get(u)
+        if sw is not None and edge[1] in sw.heads:
+            pool = self.branch_pool(sw, edge[1])
         return EdgeJob(
             edge,
             self.task(edge),
             self.config,
             self.horizon,
-            pool=None if source else self.starts[u],
+            pool=pool,
             prefix=self.prefix(u) if self.replays and not source else None,
         )
+
+    def branch_pool(self, sw: Switch, head: str) -> FloatArray:
+        """The start states of ``sw.at`` that take the chain through ``head`` (its group's
+        anchors if none does: the chain is then trained, and unused)."""
+        i = sw.heads.index(head)
+        X = self.starts[sw.at]
+        mine = X[sw.select(X) == i]
+        return mine if len(mine) else sw.anchors[i]
+
+    def shares(self) -> dict[str, FloatArray]:
+        """Per switch, the share of its vertex's start states each chain takes."""
+        return {u: sw.shares(self.starts[u]) for u, sw in self.switches.items() if u in self.starts}
 
     # ------------------------------------------------------------------ edges
     def trainer(self, edge: EdgeKey) -> EdgeTrainer:
@@ -329,13 +353,13 @@ class Session:
         return self._writers[name]
 
     # ------------------------------------------------------------------ result
-    def _end_to_end(self, path: tuple[str, ...]) -> PathRollouts:
+    def _end_to_end(self, plan: Plan) -> PathRollouts:
         e2e = run_path(
             self.factory,
             self.graph,
-            path,
+            plan,
             self.policies,
-            {e: self.task(e).target_point for e in path_edges(path)},
+            {e: self.task(e).target_point for e in plan.edges},
             self.config.n_path_eval,
             edge_seed(self.config.seed, ("", ""), "path"),
             self.horizon,
@@ -347,17 +371,23 @@ class Session:
 
     def result(self) -> LearnResult:
         est = {e: r.p_hat for e, r in self.rollouts.items()}
-        path, prod = best_path(self.graph, est)
+        plan: Plan | None
+        if self.switches:
+            plan, prod = best_plan(self.graph, est, self.switches, self.shares())
+            path = None if plan is None else plan.main_path
+        else:
+            path, prod = best_path(self.graph, est)
+            plan = None if path is None else Plan.linear(self.graph, path)
         ci = (0.0, 0.0)
         e2e: PathRollouts | None = None
-        if path is not None:
-            lo = hi = 1.0
-            for e in path_edges(path):
-                a, b = self.rollouts[e].ci95()
-                lo, hi = lo * a, hi * b
-            ci = (lo, hi)
+        if plan is not None:
+            bounds = [r.ci95() for r in self.rollouts.values()]
+            ci = tuple(  # type: ignore[assignment]
+                plan_value(plan, dict(zip(self.rollouts, side, strict=True)), self.shares())
+                for side in zip(*bounds, strict=True)
+            )
             if self.config.n_path_eval > 0:
-                e2e = self._end_to_end(path)
+                e2e = self._end_to_end(plan)
         if self._tb:
             w = self.writer("learner")
             if e2e is not None:
@@ -388,4 +418,6 @@ class Session:
             time.perf_counter() - self.t0,
             frozenset(self.reused),
             list(self.history),
+            plan=plan,
+            shares=self.shares(),
         )

@@ -1,0 +1,130 @@
+"""RouteRefine with branches on its own: one blocking edge of hundred from a source spanning
+several rooms, explored, one chain per group of start states (:mod:`refine.routing`), learned by
+DiRL with the switch that sends each run along its group's chain; against the single chain
+from the same exploration, learned with the same options.
+
+Run: ``python benchmarks/branch_chain.py [--seed S] [--edge M2,M3] [--room "7,1;8,1;7,2;8,2"]
+[--branches 4] [--timesteps 80000]``. Results: ``benchmarks/results/branch_chain.json`` (one row
+per run, with the load average: the machine is shared).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.route_chain import chain_graph, setup  # noqa: E402
+
+
+def _learn(cand: Any, edge: Any, src: Any, f: Any, conf: Any, switches: list[Any]) -> Any:
+    from refine.learn import get_learner
+
+    sub = chain_graph(cand.graph, list(cand.route), edge, src)
+    return get_learner("dirl", conf).learn(sub, f, switches=switches)
+
+
+def _row(res: Any, cand: Any, seconds: float) -> dict[str, Any]:
+    est = res.estimates
+    return {
+        "description": cand.description,
+        "hops": [[a, b, round(est[(a, b)], 3) if (a, b) in est else None] for a, b in cand.route],
+        "shares": {u: np.round(s, 3).tolist() for u, s in res.shares.items()},
+        "product": round(res.product, 3),
+        "end_to_end": None if res.end_to_end is None else round(res.end_to_end.p_hat, 3),
+        "timesteps": res.total_timesteps,
+        "learn_seconds": round(seconds, 1),
+    }
+
+
+def run(
+    edge: tuple[str, str],
+    rooms: list[tuple[int, int]],
+    seed: int,
+    timesteps: int,
+    branches: int,
+    single: bool,
+) -> dict[str, Any]:
+    from refine.explore import ExploreConfig, explore, waypoint_boxes
+    from refine.learn import LearnConfig
+    from refine.learn.plan import candidate_switch
+    from refine.procedures import Candidate, route_refine_boxes
+    from refine.routing import branch_groups, branch_refine
+
+    g, src, f, task, starts = setup(edge, rooms, seed)
+    cfg = ExploreConfig(branches=branches)
+    t0 = time.perf_counter()
+    route = explore(f, task, [s[None] for s in starts], cfg, seed)
+    assert route is not None, "exploration found no route"
+    boxes, details = waypoint_boxes(route, task, starts, cfg)
+    groups = branch_groups(f, task, route, starts, cfg, seed)
+    cand = branch_refine(g, edge, groups, details)
+    assert isinstance(cand, Candidate), cand
+    place_s = time.perf_counter() - t0
+    conf = LearnConfig(
+        edge_timesteps=timesteps,
+        n_eval=300,
+        n_path_eval=300,
+        seed=seed,
+        deterministic=False,
+        stop_at=0.99,
+        confirm=300,
+        shaping="center",
+    )
+    out: dict[str, Any] = {
+        "edge": list(edge),
+        "rooms": [list(r) for r in rooms],
+        "seed": seed,
+        "timesteps_per_edge": timesteps,
+        "branches": branches,
+        "groups": [len(a) for a, _ in groups],
+        "first_hop_sight": details["hop_sight"][0],
+        "place_seconds": round(place_s, 1),
+    }
+    t1 = time.perf_counter()
+    res = _learn(cand, edge, src, f, conf, candidate_switch(cand))
+    out["branched"] = _row(res, cand, time.perf_counter() - t1)
+    if single:
+        one = route_refine_boxes(g, edge, boxes, details)
+        assert isinstance(one, Candidate)
+        t2 = time.perf_counter()
+        res1 = _learn(one, edge, src, f, conf, [])
+        out["single"] = _row(res1, one, time.perf_counter() - t2)
+    out["load_average"] = [round(v, 2) for v in os.getloadavg()]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--edge", default="M2,M3")
+    ap.add_argument("--room", default="7,1;8,1;7,2;8,2")
+    ap.add_argument("--branches", type=int, default=4)
+    ap.add_argument("--timesteps", type=int, default=80_000)
+    ap.add_argument("--single", action="store_true", help="also learn the single chain")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks/results/branch_chain.json"))
+    a = ap.parse_args()
+    import torch
+
+    torch.set_num_threads(1)
+    edge = tuple(a.edge.split(","))
+    rooms = [(int(r.split(",")[0]), int(r.split(",")[1])) for r in a.room.split(";")]
+    row = run(edge, rooms, a.seed, a.timesteps, a.branches, a.single)  # type: ignore[arg-type]
+    path = Path(a.out)
+    doc = json.loads(path.read_text()) if path.exists() else {"rows": []}
+    doc["rows"].append(row)
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+    print(json.dumps(row, indent=1))
+
+
+if __name__ == "__main__":
+    main()

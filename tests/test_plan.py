@@ -1,0 +1,206 @@
+"""Plans with switches: each run takes the chain its start state selects; the plan's value
+counts each chain by its share; the end-to-end runs, DiRL and the loop's scoring follow them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import envs
+from envs.rooms.dynamics import HEADING_SCALE
+from refine.learn.path import run_path
+from refine.learn.plan import (
+    Plan,
+    Switch,
+    best_plan,
+    candidate_switch,
+    chain_switches,
+    live_switches,
+    plan_value,
+)
+from refine.learn.result import best_path
+from spectrl.errors import LearnError
+from spectrl.graph import AbstractGraph
+from spectrl.pathfollow import PathFollower
+from spectrl.regions import Region
+
+LEFT, RIGHT = (1.0, 1.0, 2.0, 2.0), (6.0, 1.0, 7.0, 2.0)
+
+
+def _box(lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> Region:
+    return Region.box([lo_x, lo_y], [hi_x, hi_y])
+
+
+def _diamond() -> tuple[AbstractGraph, Switch]:
+    """S (two boxes) -> A -> T and S -> B -> T, and a direct S -> T, in dirl9's first room."""
+    U = Region.universe(2)
+    src = Region(2, _box(*LEFT).pieces + _box(*RIGHT).pieces)
+    V = {"S": src, "A": _box(1, 5, 2, 6), "B": _box(6, 5, 7, 6), "T": _box(3.5, 6.5, 4.5, 7.5)}
+    E = {("S", "A"): U, ("A", "T"): U, ("S", "B"): U, ("B", "T"): U, ("S", "T"): U}
+    g = AbstractGraph(2, V, E, "S", frozenset({"T"}))
+    sw = Switch("S", (("S", "A", "T"), ("S", "B", "T")), (np.array([[1.5, 1.5]]), [[6.5, 1.5]]))
+    return g, sw
+
+
+def test_a_switch_selects_by_the_nearest_anchor_and_round_trips() -> None:
+    g, sw = _diamond()
+    X = np.array([[1.2, 1.9], [6.9, 1.1], [3.9, 1.5], [4.1, 1.5]])
+    assert sw.select(X).tolist() == [0, 1, 0, 1]
+    assert sw.shares(X).tolist() == [0.5, 0.5]
+    back = Switch.from_json(sw.to_json())
+    assert back.chains == sw.chains and all(
+        np.array_equal(a, b) for a, b in zip(back.anchors, sw.anchors, strict=True)
+    )
+    assert sw.holds(g) and sw.edges == {("S", "A"), ("A", "T"), ("S", "B"), ("B", "T")}
+    gone = g.replace(edges={k: r for k, r in g.edges.items() if k != ("B", "T")})
+    assert live_switches(g, [sw]) == {"S": sw} and live_switches(gone, [sw]) == {}
+    steps = [{"info": {}}, {"info": {"switch": sw.to_json()}}]
+    assert [s.chains for s in chain_switches(steps)] == [sw.chains]
+    with pytest.raises(LearnError, match="two or more chains"):
+        Switch("S", (("S", "A", "T"),), (np.zeros((1, 2)),))
+    with pytest.raises(LearnError, match=r"step 2: info\.switch"):
+        chain_switches([{"info": {}}, {"info": {"switch": {"at": "S"}}}])
+
+
+def test_the_best_plan_takes_the_switch_only_when_its_shares_make_it_better() -> None:
+    g, sw = _diamond()
+    est = {("S", "A"): 0.9, ("A", "T"): 1.0, ("S", "B"): 0.8, ("B", "T"): 0.5, ("S", "T"): 0.6}
+    even = {"S": np.array([0.5, 0.5])}
+    plan, value = best_plan(g, est, {"S": sw}, even)
+    assert plan is not None and plan.switches == [sw]
+    assert value == pytest.approx(0.5 * 0.9 + 0.5 * 0.8 * 0.5)  # 0.65 > 0.6
+    assert plan.main_path == ("S", "A", "T") and plan.depth == 2
+    assert set(plan.edges) == sw.edges
+    lower = {e: p - 0.1 for e, p in est.items()}
+    assert plan_value(plan, lower, even) == pytest.approx(0.5 * 0.8 * 0.9 + 0.5 * 0.7 * 0.4)
+    # most runs on the weaker chain: the direct edge is better
+    plan, value = best_plan(g, est, {"S": sw}, {"S": np.array([0.1, 0.9])})
+    assert plan is not None and plan.switches == [] and plan.main_path == ("S", "T")
+    assert value == pytest.approx(0.6)
+    # without a switch the plan is the best path
+    plan, value = best_plan(g, est, {}, {})
+    path, prod = best_path(g, est)
+    assert plan is not None and plan.main_path == path and value == pytest.approx(prod)
+
+
+def test_the_follower_routes_each_run_by_its_successor() -> None:
+    a, b, t = _box(0, 0, 1, 1), _box(5, 0, 6, 1), _box(2, 2, 3, 3)
+    U = Region.universe(2)
+    # edges: 0 = S -> A, 1 = A -> T, 2 = S -> B, 3 = B -> T
+    nxt = {0: 1, 2: 3, 1: 4, 3: 4}
+    follow = PathFollower(
+        [a, t, b, t],
+        [U] * 4,
+        [10] * 4,
+        2,
+        lambda seg, X: np.array([nxt[int(i)] for i in seg]),
+        np.array([0, 2]),
+    )
+    follow.observe(np.array([[0.5, 0.5], [9.0, 9.0]]))
+    assert follow.segment.tolist() == [1, 2]
+    follow.observe(np.array([[2.5, 2.5], [5.5, 0.5]]))
+    assert follow.segment.tolist() == [4, 3] and follow.completed.tolist() == [True, False]
+
+
+class _Towards:
+    """Straight at the observed target point (rooms observe its angle; an action is a speed
+    and a heading)."""
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        speed, th = np.minimum(1.0, obs[:, 3]), obs[:, 2].astype(np.float64)
+        back = np.abs(th) > np.pi / 2  # headings span ±π/2: behind is backwards
+        th = np.where(back, th - np.sign(th) * np.pi, th)
+        speed = np.where(back, -speed, speed)
+        return np.stack([speed, th / HEADING_SCALE], axis=1).astype(np.float32)
+
+
+def test_end_to_end_runs_take_the_chain_their_start_selects() -> None:
+    g, sw = _diamond()
+    f = envs.edge_env_factory("dirl9", initial=g.vertices["S"])
+    est = {**{e: 1.0 for e in g.edges}, ("S", "T"): 0.5}
+    plan, _ = best_plan(g, est, {"S": sw}, {"S": np.array([0.5, 0.5])})
+    assert plan is not None and plan.switches == [sw]
+    points = {e: np.asarray(g.vertices[e[1]].chebyshev()[0], np.float64) for e in g.edges}
+    pols = {e: _Towards() for e in g.edges}
+    ro = run_path(f, g, plan, pols, points, 24, seed=3, edge_horizon=30)
+    assert ro.completed.all() and ro.satisfied.all() and ro.path == ("S", "A", "T")
+    for z in ro.trajectories:
+        left = z[0, 0] < 4.0
+        through_a = bool(g.vertices["A"].contains(z).any())
+        through_b = bool(g.vertices["B"].contains(z).any())
+        assert (through_a, through_b) == (left, not left)
+    # the path alone sends every run through A
+    line = run_path(f, g, ("S", "A", "T"), pols, points, 24, seed=3, edge_horizon=30)
+    assert all(g.vertices["A"].contains(z).any() for z in line.trajectories)
+
+
+def test_a_candidate_without_a_switch_brings_none() -> None:
+    class _C:
+        procedure, details = "add_refine", {"x": 1}
+
+    assert candidate_switch(_C()) == []
+    assert Plan.linear(_diamond()[0], ("S", "T")).edges == [("S", "T")]
+
+
+def test_dirl_trains_each_chain_from_its_group_and_every_chain_to_the_end() -> None:
+    from refine.learn import get_learner
+    from tests.test_learn import tiny_config
+
+    U = Region.universe(2)
+    src = Region(2, _box(*LEFT).pieces + _box(*RIGHT).pieces)
+    # big, near targets: a tiny budget reaches them
+    V = {
+        "S": src,
+        "A": _box(0.5, 2.5, 2.5, 4.5),
+        "B": _box(5.5, 2.5, 7.5, 4.5),
+        "T": _box(0.5, 4.0, 7.5, 7.5),
+    }
+    E = {("S", "A"): U, ("A", "T"): U, ("S", "B"): U, ("B", "T"): U}
+    g = AbstractGraph(2, V, E, "S", frozenset({"T"}))
+    sw = Switch("S", (("S", "A", "T"), ("S", "B", "T")), ([[1.5, 1.5]], [[6.5, 1.5]]))
+    f = envs.edge_env_factory("dirl9", initial=src)
+    cfg = tiny_config(edge_horizon=40, edge_timesteps=1024, deterministic=False)
+    res = get_learner("dirl", cfg).learn(g, f, switches=[sw], seed=0)
+    # each first hop ran from its own group's start states only
+    assert (res.rollouts[("S", "A")].starts[:, 0] < 4.0).all()
+    assert (res.rollouts[("S", "B")].starts[:, 0] > 4.0).all()
+    assert res.shares["S"].sum() == pytest.approx(1.0) and res.shares["S"].min() > 0.2
+    # the chain reaching T second is trained to T as well (sampled actions reach these boxes)
+    reached = [h for h in ("A", "B") if res.rollouts[("S", h)].successes > 0]
+    assert all((h, "T") in res.rollouts for h in reached)
+    assert len(reached) == 2 and all(res.rollouts[(h, "T")].successes for h in reached)
+    assert res.plan is not None and res.plan.switches == [sw]
+    assert res.summary()["switches"][0]["at"] == "S"
+    assert res.end_to_end is not None and res.end_to_end.n == 16
+
+
+def test_the_saved_path_policy_takes_the_chain_of_its_first_state() -> None:
+    from types import SimpleNamespace
+
+    import gymnasium as gym
+
+    from refine.pathpolicy import PathPolicy
+
+    g, sw = _diamond()
+    space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def pol(e: tuple[str, str]) -> object:
+        c = np.asarray(g.vertices[e[1]].chebyshev()[0], np.float64)
+        return SimpleNamespace(
+            act=_Towards().act,
+            target_point=c,
+            horizon=30,
+            model=SimpleNamespace(action_space=space),
+        )
+
+    pols = {e: pol(e) for e in g.edges}
+    spec = SimpleNamespace(env_table=None, dim=2, name="diamond")
+    policy = PathPolicy(g, ("S", "A", "T"), pols, spec, "dirl9", {}, (sw,))  # type: ignore[arg-type]
+    assert set(policy.edges) == sw.edges
+    for start, chain in (([6.5, 1.5], ("S", "B")), ([1.5, 1.5], ("S", "A"))):
+        policy.reset()
+        policy.predict(np.array(start))
+        assert policy.edge == chain
+    with pytest.raises(Exception, match="not in the graph"):
+        gone = g.replace(edges={k: r for k, r in g.edges.items() if k != ("B", "T")})
+        PathPolicy(gone, ("S", "A", "T"), pols, spec, "dirl9", {}, (sw,))  # type: ignore[arg-type]
