@@ -57,8 +57,8 @@ def run(
     from refine.explore import ExploreConfig, explore, waypoint_boxes
     from refine.learn import LearnConfig
     from refine.learn.plan import candidate_switch
-    from refine.procedures import Candidate, route_refine_boxes
-    from refine.routing import branch_groups, branch_refine
+    from refine.procedures import Candidate
+    from refine.routing import branch_groups, branch_refine, route_refine_boxes
 
     g, src, f, task, starts = setup(edge, rooms, seed)
     cfg = ExploreConfig(branches=branches)

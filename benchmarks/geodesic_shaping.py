@@ -120,7 +120,7 @@ def run(
 
     from refine.explore import ExploreConfig, explore, waypoint_boxes
     from refine.learn import LearnConfig, learn
-    from refine.procedures import route_refine, route_refine_boxes
+    from refine.routing import route_refine, route_refine_boxes
 
     g, src, f, task, starts = setup(edge, rooms, seed)
     cfg = ExploreConfig()

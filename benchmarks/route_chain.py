@@ -112,7 +112,8 @@ def run(
     learning ``result``."""
     from refine.explore import ExploreConfig, explore
     from refine.learn import LearnConfig, learn
-    from refine.procedures import Candidate, route_refine
+    from refine.procedures import Candidate
+    from refine.routing import route_refine
 
     g, src, f, task, starts = setup(edge, rooms, seed)
     cfg = ExploreConfig(funnel=True) if funnel else ExploreConfig()
@@ -126,7 +127,7 @@ def run(
     if ahead:  # each waypoint also holds every later box: an overshooting run has reached it
         boxes_ = [[b for later in boxes_[k:] for b in later] for k in range(len(boxes_))]
     if any(len(b) > 1 for b in boxes_):
-        from refine.procedures import route_refine_boxes
+        from refine.routing import route_refine_boxes
 
         cand = route_refine_boxes(g, edge, boxes_)
     assert isinstance(cand, Candidate)

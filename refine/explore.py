@@ -1,5 +1,5 @@
 """Exploration for an edge that no run has traversed: find one route from its start states into
-its target, so that waypoints can be placed along it (:func:`refine.procedures.route_refine`).
+its target, so that waypoints can be placed along it (:func:`refine.routing.route_refine`).
 
 This is Go-Explore's "first return, then explore" (Ecoffet et al., Nature 2021) over an archive
 of cells of the state space: runs are restored to archived states and take random, persistent
@@ -413,6 +413,7 @@ def waypoint_boxes(
         "waypoints": [[round(float(v), 3) for v in w] for w in hops.points],
         "half_widths": [[round(float(v), 3) for v in w] for w in hops.half],
         "hop_sight": list(hops.seen),
+        "entry": [float(v) for v in path[-1]],
         "hop_room": list(hops.roomy),
     }
     boxes = [[(p, h)] for p, h in zip(hops.points, hops.half, strict=True)]

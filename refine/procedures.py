@@ -17,7 +17,6 @@ sample), it returns :class:`CannotRefine` with the reason; it never invents regi
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -357,70 +356,6 @@ def or_refine(
             )
         )
     return out
-
-
-# ---------------------------------------------------------------------------- RouteRefine
-def grid(x: np.ndarray) -> list[Fraction]:
-    """Coordinates on a 1/1000 grid: short rationals for z3 (docs/DESIGN.md §3)."""
-    return [Fraction(round(float(v) * 1000), 1000) for v in x]
-
-
-def route_refine(
-    g: AbstractGraph,
-    e: EdgeKey,
-    waypoints: np.ndarray,
-    half_width: np.ndarray,
-    details: dict[str, Any] | None = None,
-) -> Outcome:
-    """A chain of waypoints ``u → w1 → … → wk → u'`` (AddRefine applied ``k`` times): each
-    ``β(wi) = β(e) ∩ box(waypoint i ± half_width)`` (one half-width for all, or one row per
-    waypoint), every new edge with safe set ``β(e)``, every ``wi`` unmapped; ``e`` itself is
-    removed. For an edge no run has traversed, the waypoints come from an explored route
-    (:mod:`refine.explore`), not from the rollouts."""
-    pts = np.asarray(waypoints, dtype=np.float64).reshape(-1, g.dim)
-    halves = np.broadcast_to(np.asarray(half_width, dtype=np.float64), pts.shape)
-    boxes = [[(c, r)] for c, r in zip(pts, halves, strict=True)]
-    return route_refine_boxes(g, e, boxes, details)
-
-
-def route_refine_boxes(
-    g: AbstractGraph,
-    e: EdgeKey,
-    boxes: Sequence[Sequence[tuple[np.ndarray, np.ndarray]]],
-    details: dict[str, Any] | None = None,
-) -> Outcome:
-    """RouteRefine with each waypoint a union of boxes (centre, half-width): ``β(wi) = β(e) ∩
-    (box_1 ∪ … ∪ box_n)``. ``route_refine_sound`` takes any region per waypoint."""
-    u, v = e
-    if len(boxes) == 0:
-        return CannotRefine("route_refine", e, "the explored route needs no waypoint")
-    safe = g.edges[e]
-    V = dict(g.vertices)
-    h: dict[str, str | None] = {x: x for x in g.vertices}
-    chain = [u]
-    for i, pieces in enumerate(boxes):
-        w = g.replace(vertices=V).fresh_name(f"{u}~{v}.{i + 1}")
-        polys = [Polytope.box(grid(c - r), grid(c + r)) for c, r in pieces]
-        V[w] = Region(g.dim, tuple(p.intersect(b) for b in polys for p in safe.pieces))
-        h[w] = None
-        chain.append(w)
-    chain.append(v)
-    E = {k: r for k, r in g.edges.items() if k != e}
-    new = tuple(itertools.pairwise(chain))
-    for k in new:
-        E[k] = safe
-    unions = sum(len(p) > 1 for p in boxes)
-    return Candidate(
-        "route_refine",
-        e,
-        g.replace(vertices=V, edges=E),
-        h,
-        new,
-        new,
-        f"{len(boxes)} waypoints along an explored route from {u} to {v}"
-        + (f" ({unions} of them unions of boxes)" if unions else ""),
-        dict(details or {}),
-    )
 
 
 PROCEDURES = ("seq_refine", "add_refine", "past_refine", "or_refine", "route_refine")

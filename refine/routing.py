@@ -23,6 +23,8 @@ over, take the chain of the nearest group's anchors.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
@@ -30,14 +32,17 @@ import numpy as np
 from envs.edge import EdgeEnvFactory, replays
 from envs.types import FloatArray
 from refine.explore import ExploreConfig, Route, explore, near_cells, routes_from, waypoint_boxes
+from refine.funnel import Box
 from refine.learn.plan import Switch
 from refine.learn.task import EdgeTask
-from refine.procedures import Candidate, CannotRefine, Outcome, grid, route_refine_boxes
+from refine.procedures import Candidate, CannotRefine, Outcome
 from refine.waypoints import Hops, plan, seen_many, spread
 from spectrl.graph import AbstractGraph, EdgeKey
 from spectrl.regions import Polytope, Region
 
-Group = tuple[FloatArray, Hops]
+#: a group's start states (its anchors), its chain's waypoints and where its route enters the
+#: target (a box: the entry waypoint)
+Group = tuple[FloatArray, Hops, Box | None]
 
 
 def explore_refine(
@@ -50,7 +55,7 @@ def explore_refine(
     starts: FloatArray | None = None,
 ) -> Outcome:
     """RouteRefine for ``e``: explore for a route from the start states of ``trajectories``,
-    shorten it and place waypoints on it (:func:`refine.procedures.route_refine`); with
+    shorten it and place waypoints on it (:func:`refine.routing.route_refine`); with
     ``config.branches`` above 1 and start states (``starts``, default the trajectories')
     that no single first waypoint is in sight of, one chain per group (:func:`branch_refine`)."""
     if getattr(factory, "bounds", None) is None or replays(factory):
@@ -73,7 +78,8 @@ def explore_refine(
         groups = branch_groups(factory, task, route, starts, config, seed)
         if len(groups) > 1:
             return branch_refine(g, e, groups, details)
-    return route_refine_boxes(g, e, boxes, details)
+    entry = (np.asarray(details["entry"], np.float64), route.archive.size * config.width)
+    return route_refine_boxes(g, e, boxes, details, entry)
 
 
 def _sees(route: Route, sources: FloatArray, hops: Hops) -> np.ndarray:
@@ -128,9 +134,98 @@ def branch_groups(
         # a chain costs as much to learn as any other: too few states for one take the
         # nearest group's chain instead
         if mine.sum() >= config.min_group * n or not groups:
-            groups.append((left[mine], hops))
+            groups.append((left[mine], hops, (way[-1], half)))
         left = left[~mine]
     return groups
+
+
+def grid(x: np.ndarray) -> list[Fraction]:
+    """Coordinates on a 1/1000 grid: short rationals for z3 (docs/DESIGN.md §3)."""
+    return [Fraction(round(float(v) * 1000), 1000) for v in x]
+
+
+def route_refine(
+    g: AbstractGraph,
+    e: EdgeKey,
+    waypoints: np.ndarray,
+    half_width: np.ndarray,
+    details: dict[str, Any] | None = None,
+) -> Outcome:
+    """A chain of waypoints ``u → w1 → … → wk → u'`` (AddRefine applied ``k`` times): each
+    ``β(wi) = β(e) ∩ box(waypoint i ± half_width)`` (one half-width for all, or one row per
+    waypoint), every new edge with safe set ``β(e)``, every ``wi`` unmapped; ``e`` itself is
+    removed. For an edge no run has traversed, the waypoints come from an explored route
+    (:mod:`refine.explore`), not from the rollouts."""
+    pts = np.asarray(waypoints, dtype=np.float64).reshape(-1, g.dim)
+    halves = np.broadcast_to(np.asarray(half_width, dtype=np.float64), pts.shape)
+    boxes = [[(c, r)] for c, r in zip(pts, halves, strict=True)]
+    return route_refine_boxes(g, e, boxes, details)
+
+
+def route_refine_boxes(
+    g: AbstractGraph,
+    e: EdgeKey,
+    boxes: Sequence[Sequence[tuple[np.ndarray, np.ndarray]]],
+    details: dict[str, Any] | None = None,
+    entry: Box | None = None,
+) -> Outcome:
+    """RouteRefine with each waypoint a union of boxes (centre, half-width): ``β(wi) = β(e) ∩
+    (box_1 ∪ … ∪ box_n)``; ``entry``, a box where the route enters ``β(u')``, adds a last
+    waypoint ``β(e) ∩ β(u') ∩ box`` (:func:`chain`). ``route_refine_sound`` takes any region
+    per waypoint."""
+    u, v = e
+    if len(boxes) == 0:
+        return CannotRefine("route_refine", e, "the explored route needs no waypoint")
+    V = dict(g.vertices)
+    h: dict[str, str | None] = {x: x for x in g.vertices}
+    chain = [u, *_chain(g, e, V, boxes, f"{u}~{v}.", entry), v]
+    h.update({w: None for w in chain[1:-1]})
+    safe = g.edges[e]
+    E = {k: r for k, r in g.edges.items() if k != e}
+    new = tuple(itertools.pairwise(chain))
+    for k in new:
+        E[k] = safe
+    unions = sum(len(p) > 1 for p in boxes)
+    return Candidate(
+        "route_refine",
+        e,
+        g.replace(vertices=V, edges=E),
+        h,
+        new,
+        new,
+        f"{len(boxes)} waypoints along an explored route from {u} to {v}"
+        + (f" ({unions} of them unions of boxes)" if unions else ""),
+        dict(details or {}),
+    )
+
+
+def _chain(
+    g: AbstractGraph,
+    e: EdgeKey,
+    V: dict[str, Region],
+    boxes: Sequence[Sequence[Box]],
+    prefix: str,
+    entry: Box | None,
+) -> list[str]:
+    """Add a chain's waypoints to ``V`` (fresh names ``prefix1``, ...) and return them. The
+    entry waypoint, inside the target, is where the last hop aims: at the target region's
+    centre it would aim at whatever lies there (a wall between the rooms of a region of four),
+    and a run that reaches the entry waypoint has reached the target too."""
+    safe, out = g.edges[e], []
+    for i, pieces in enumerate(boxes):
+        w = g.replace(vertices=V).fresh_name(f"{prefix}{i + 1}")
+        polys = [Polytope.box(grid(c - r), grid(c + r)) for c, r in pieces]
+        V[w] = Region(g.dim, tuple(p.intersect(b) for b in polys for p in safe.pieces))
+        out.append(w)
+    if entry is not None:
+        box = Region(g.dim, (Polytope.box(grid(entry[0] - entry[1]), grid(entry[0] + entry[1])),))
+        inside = safe.intersect(g.vertices[e[1]]).intersect(box)
+        # a sliver along the target's border would be a target no run can hit
+        if inside.pieces and inside.chebyshev()[1] >= 0.25 * float(np.min(entry[1])):
+            w = g.replace(vertices=V).fresh_name(f"{prefix}in")
+            V[w] = inside
+            out.append(w)
+    return out
 
 
 def branch_refine(
@@ -146,26 +241,21 @@ def branch_refine(
     E = {k: r for k, r in g.edges.items() if k != e}
     h: dict[str, str | None] = {x: x for x in g.vertices}
     chains: list[tuple[str, ...]] = []
-    for b, (_, hops) in enumerate(groups):
-        chain = [u]
-        for i, (c, r) in enumerate(zip(hops.points, hops.half, strict=True)):
-            w = g.replace(vertices=V).fresh_name(f"{u}~{v}.b{b + 1}.{i + 1}")
-            box = Polytope.box(grid(c - r), grid(c + r))
-            V[w] = Region(g.dim, tuple(p.intersect(box) for p in safe.pieces))
-            h[w] = None
-            chain.append(w)
-        chain.append(v)
+    for b, (_, hops, entry) in enumerate(groups):
+        boxes = [[(c, r)] for c, r in zip(hops.points, hops.half, strict=True)]
+        chain = [u, *_chain(g, e, V, boxes, f"{u}~{v}.b{b + 1}.", entry), v]
+        h.update({w: None for w in chain[1:-1]})
         chains.append(tuple(chain))
         for k in itertools.pairwise(chain):
             E[k] = safe
-    switch = Switch(u, tuple(chains), tuple(a for a, _ in groups))
+    switch = Switch(u, tuple(chains), tuple(a for a, _, _ in groups))
     new = tuple(k for c in chains for k in itertools.pairwise(c))
     info = {
         **details,
         "switch": switch.to_json(),
         "branches": [
             {"anchors": len(a), "waypoints": len(hops), "hop_sight": list(hops.seen)}
-            for a, hops in groups
+            for a, hops, _ in groups
         ],
     }
     sizes = ", ".join(str(len(c) - 2) for c in chains)

@@ -5,7 +5,7 @@ shortest path over the route's points.
 Nothing here knows the layout: explored space is the set of fine cells that some safe state of
 the search lay in, and a hop is good when every state its runs can start from sees the hop's
 target point in a straight line over explored space. The boxes are only proposals: the chain
-they give is verified like any refinement (:func:`refine.procedures.route_refine`).
+they give is verified like any refinement (:func:`refine.routing.route_refine`).
 """
 
 from __future__ import annotations

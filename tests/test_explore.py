@@ -55,7 +55,12 @@ def test_the_waypoint_chain_is_verified_and_sound() -> None:
     out = explore_refine(g, e, trajs, f, SMALL, seed=1)
     assert isinstance(out, Candidate) and out.procedure == "route_refine"
     k = len(out.details["waypoints"])
-    assert len(out.train) == len(out.route) == k + 1 and e not in out.graph.edges
+    # k waypoints and the entry waypoint, inside the target where the route enters it
+    assert len(out.train) == len(out.route) == k + 2 and e not in out.graph.edges
+    entry = out.route[-1][0]
+    assert entry.endswith(".in")
+    inside = decide_subset(out.graph.vertices[entry], g.vertices[e[1]])
+    assert inside.verdict == "subset"
     assert out.route[0][0] == e[0] and out.route[-1][1] == e[1]
     assert all(out.witness[w] is None for w in out.graph.vertices if w not in g.vertices)
     report = verify_step(g, out.graph, out.witness)

@@ -56,6 +56,10 @@ def test_a_switch_selects_by_the_nearest_anchor_and_round_trips() -> None:
     assert live_switches(g, [sw]) == {"S": sw} and live_switches(gone, [sw]) == {}
     steps = [{"info": {}}, {"info": {"switch": sw.to_json()}}]
     assert [s.chains for s in chain_switches(steps)] == [sw.chains]
+    with pytest.raises(LearnError, match="finite points of one dimension"):
+        Switch("S", sw.chains, (np.zeros((1, 2)), np.full((1, 2), np.nan)))
+    with pytest.raises(LearnError, match="finite points of one dimension"):
+        Switch("S", sw.chains, (np.zeros((1, 2)), np.zeros((1, 3))))
     with pytest.raises(LearnError, match="two or more chains"):
         Switch("S", (("S", "A", "T"),), (np.zeros((1, 2)),))
     with pytest.raises(LearnError, match=r"step 2: info\.switch"):

@@ -214,8 +214,8 @@ def test_an_accepted_branch_step_records_its_switch_and_later_learning_gets_it(
         return Hops(np.array([p]), np.full((1, 2), 0.5), (1.0, 1.0), (1.0, 1.0))
 
     groups = [
-        (np.array([[0.5, 0.5]]), hops([4.0, 1.0])),
-        (np.array([[1.5, 1.5]]), hops([1.0, 4.0])),
+        (np.array([[0.5, 0.5]]), hops([4.0, 1.0]), None),
+        (np.array([[1.5, 1.5]]), hops([1.0, 4.0]), (np.array([9.0, 9.0]), np.full(2, 0.5))),
     ]
     cand = branch_refine(g, e, groups, {"hop_sight": [0.5]})
     assert isinstance(cand, Candidate)
@@ -243,4 +243,6 @@ def test_an_accepted_branch_step_records_its_switch_and_later_learning_gets_it(
     assert run.attempts[-1].p_after == pytest.approx(0.75 + 0.25 * 0.6)
     (sw,) = chain_switches(run.chain.steps)
     assert sw.chains == tuple(tuple(c) for c in cand.details["switch"]["chains"])
+    # the second chain ends in its entry waypoint, inside GOAL
+    assert sw.chains[1][-2].endswith(".in") and not sw.chains[0][-2].endswith(".in")
     assert given[0] == [] and [s.at for s in given[-1]] == ["START"]

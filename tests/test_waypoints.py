@@ -10,7 +10,8 @@ import itertools
 import numpy as np
 
 from refine.funnel import funnel
-from refine.procedures import Candidate, route_refine, route_refine_boxes
+from refine.procedures import Candidate
+from refine.routing import route_refine, route_refine_boxes
 from refine.waypoints import Sight, plan, seen_by, seen_many
 from spectrl.graph import AbstractGraph
 from spectrl.regions import Region

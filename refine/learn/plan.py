@@ -13,7 +13,7 @@ own group only, so its estimate is conditional on the group).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,9 +43,18 @@ class Switch:
         for c, a in zip(self.chains, self.anchors, strict=True):
             if len(c) < 2 or c[0] != self.at or len(a) == 0:
                 raise LearnError(f"switch at {self.at!r}: chain {list(c)} or its anchors is empty")
-        object.__setattr__(
-            self, "anchors", tuple(np.atleast_2d(np.asarray(a, np.float64)) for a in self.anchors)
-        )
+        anchors = tuple(np.atleast_2d(np.asarray(a, np.float64)) for a in self.anchors)
+        dims = {a.shape[1] for a in anchors}
+        if len(dims) != 1 or any(a.ndim != 2 or not np.isfinite(a).all() for a in anchors):
+            raise LearnError(
+                f"switch at {self.at!r}: the anchors must be finite points of one dimension, "
+                f"got arrays of shapes {[a.shape for a in anchors]}"
+            )
+        object.__setattr__(self, "anchors", anchors)
+
+    @property
+    def dim(self) -> int:
+        return int(self.anchors[0].shape[1])
 
     @property
     def heads(self) -> tuple[str, ...]:
@@ -72,7 +81,7 @@ class Switch:
 
     def holds(self, graph: AbstractGraph) -> bool:
         """Whether every chain is a path of ``graph`` (a later step may have refined it away)."""
-        return all(e in graph.edges for e in self.edges)
+        return self.dim == graph.dim and all(e in graph.edges for e in self.edges)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -114,6 +123,12 @@ def live_switches(graph: AbstractGraph, switches: Sequence[Switch]) -> dict[str,
     return {s.at: s for s in switches if s.at in graph.vertices and s.holds(graph)}
 
 
+#: the edge (index into the plan's edges) each run starts on, from its first state
+Route = Callable[[FloatArray], IntArray]
+#: the edge each run goes on to from the edge it completed (the number of edges: complete)
+Successor = Callable[[IntArray, FloatArray], IntArray]
+
+
 @dataclass(frozen=True, eq=False)
 class Plan:
     """Per vertex on the plan, the next vertex or a switch; the plan ends at a final vertex.
@@ -142,16 +157,23 @@ class Plan:
     @property
     def edges(self) -> list[EdgeKey]:
         out: list[EdgeKey] = []
+        for u in self._reached():
+            nxt = self.step[u]
+            out += [(u, h) for h in ([nxt] if isinstance(nxt, str) else nxt.heads)]
+        return out
+
+    def _reached(self) -> list[str]:
+        """The vertices a run can be at that have a next step, depth first from the source."""
+        out: list[str] = []
         todo, seen = [self.source], set()
         while todo:
             u = todo.pop()
             if u in seen or u in self.finals or u not in self.step:
                 continue
             seen.add(u)
+            out.append(u)
             nxt = self.step[u]
-            heads = [nxt] if isinstance(nxt, str) else list(nxt.heads)
-            out += [(u, h) for h in heads]
-            todo += reversed(heads)
+            todo += reversed([nxt] if isinstance(nxt, str) else list(nxt.heads))
         return out
 
     @property
@@ -179,9 +201,10 @@ class Plan:
 
     @property
     def switches(self) -> list[Switch]:
-        return [s for s in self.step.values() if isinstance(s, Switch)]
+        """The switches a run can meet."""
+        return [s for u in self._reached() if isinstance(s := self.step[u], Switch)]
 
-    def follow(self) -> tuple[list[EdgeKey], Any, Any]:
+    def follow(self) -> tuple[list[EdgeKey], Route | None, Successor | None]:
         """The plan's edges, and for :class:`~spectrl.pathfollow.PathFollower` the ``start``
         and ``successor`` functions that route each run along it by its state."""
         edges = self.edges
