@@ -381,11 +381,10 @@ class Session:
         ci = (0.0, 0.0)
         e2e: PathRollouts | None = None
         if plan is not None:
-            bounds = [r.ci95() for r in self.rollouts.values()]
-            ci = tuple(  # type: ignore[assignment]
-                plan_value(plan, dict(zip(self.rollouts, side, strict=True)), self.shares())
-                for side in zip(*bounds, strict=True)
-            )
+            # the plan's value with every edge at its lower, then its upper Wilson bound
+            lo = {e: r.ci95()[0] for e, r in self.rollouts.items()}
+            hi = {e: r.ci95()[1] for e, r in self.rollouts.items()}
+            ci = (plan_value(plan, lo, self.shares()), plan_value(plan, hi, self.shares()))
             if self.config.n_path_eval > 0:
                 e2e = self._end_to_end(plan)
         if self._tb:
