@@ -4,7 +4,9 @@ DiRL with the switch that sends each run along its group's chain; against the si
 from the same exploration, learned with the same options.
 
 Run: ``python benchmarks/branch_chain.py [--seed S] [--edge M2,M3] [--room "7,1;8,1;7,2;8,2"]
-[--branches 4] [--timesteps 80000]``. Results: ``benchmarks/results/branch_chain.json`` (one row
+[--branches 4] [--timesteps 80000] [--single]``, or on another target's own edge, e.g.
+``--target random100 --layout 0 --edge START_1,M2`` (its starts drawn from the spec's
+initial region). Results: ``benchmarks/results/branch_chain.json`` (one row
 per run, with the load average: the machine is shared).
 """
 
@@ -53,6 +55,8 @@ def run(
     timesteps: int,
     branches: int,
     single: bool,
+    target: str = "hundred",
+    layout: int = 0,
 ) -> dict[str, Any]:
     from refine.explore import ExploreConfig, explore, waypoint_boxes
     from refine.learn import LearnConfig
@@ -60,14 +64,24 @@ def run(
     from refine.procedures import Candidate
     from refine.routing import branch_groups, branch_refine, route_refine_boxes
 
-    g, src, f, task, starts = setup(edge, rooms, seed)
+    if target == "hundred":
+        g, src, f, task, starts = setup(edge, rooms, seed)
+    else:  # the edge as the target's spec has it, from its source's own start states
+        from refine.app import resolve
+        from refine.learn.task import EdgeTask
+
+        tgt = resolve(target, layout)
+        g, f = tgt.graph, tgt.factory
+        src = g.vertices[edge[0]]
+        task = EdgeTask.from_graph(g, edge, f.bounds, shaping="region")
+        starts = f.initial_states(np.random.default_rng(seed), 50)
     cfg = ExploreConfig(branches=branches)
     t0 = time.perf_counter()
     route = explore(f, task, [s[None] for s in starts], cfg, seed)
     assert route is not None, "exploration found no route"
     boxes, details = waypoint_boxes(route, task, starts, cfg)
     groups = branch_groups(f, task, route, starts, cfg, seed)
-    cand = branch_refine(g, edge, groups, details)
+    cand = branch_refine(g, edge, groups, details)  # each chain ends in its entry waypoint
     assert isinstance(cand, Candidate), cand
     place_s = time.perf_counter() - t0
     conf = LearnConfig(
@@ -81,6 +95,8 @@ def run(
         shaping="center",
     )
     out: dict[str, Any] = {
+        "target": target,
+        "layout": layout if target != "hundred" else None,
         "edge": list(edge),
         "rooms": [list(r) for r in rooms],
         "seed": seed,
@@ -94,7 +110,8 @@ def run(
     res = _learn(cand, edge, src, f, conf, candidate_switch(cand))
     out["branched"] = _row(res, cand, time.perf_counter() - t1)
     if single:
-        one = route_refine_boxes(g, edge, boxes, details)
+        entry = (np.asarray(details["entry"]), route.archive.size * cfg.width)
+        one = route_refine_boxes(g, edge, boxes, details, entry)
         assert isinstance(one, Candidate)
         t2 = time.perf_counter()
         res1 = _learn(one, edge, src, f, conf, [])
@@ -105,6 +122,8 @@ def run(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--target", default="hundred", help="hundred, or e.g. random100")
+    ap.add_argument("--layout", type=int, default=0, help="the layout of random100")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--edge", default="M2,M3")
     ap.add_argument("--room", default="7,1;8,1;7,2;8,2")
@@ -118,7 +137,9 @@ def main() -> None:
     torch.set_num_threads(1)
     edge = tuple(a.edge.split(","))
     rooms = [(int(r.split(",")[0]), int(r.split(",")[1])) for r in a.room.split(";")]
-    row = run(edge, rooms, a.seed, a.timesteps, a.branches, a.single)  # type: ignore[arg-type]
+    row = run(
+        (edge[0], edge[1]), rooms, a.seed, a.timesteps, a.branches, a.single, a.target, a.layout
+    )
     path = Path(a.out)
     doc = json.loads(path.read_text()) if path.exists() else {"rows": []}
     doc["rows"].append(row)
