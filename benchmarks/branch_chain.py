@@ -102,7 +102,7 @@ def run(
         "seed": seed,
         "timesteps_per_edge": timesteps,
         "branches": branches,
-        "groups": [len(a) for a, _ in groups],
+        "groups": [len(a) for a, _, _ in groups],
         "first_hop_sight": details["hop_sight"][0],
         "place_seconds": round(place_s, 1),
     }
