@@ -25,27 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.route_chain import chain_graph, setup  # noqa: E402
-
-
-def _learn(cand: Any, edge: Any, src: Any, f: Any, conf: Any, switches: list[Any]) -> Any:
-    from refine.learn import get_learner
-
-    sub = chain_graph(cand.graph, list(cand.route), edge, src)
-    return get_learner("dirl", conf).learn(sub, f, switches=switches)
-
-
-def _row(res: Any, cand: Any, seconds: float) -> dict[str, Any]:
-    est = res.estimates
-    return {
-        "description": cand.description,
-        "hops": [[a, b, round(est[(a, b)], 3) if (a, b) in est else None] for a, b in cand.route],
-        "shares": {u: np.round(s, 3).tolist() for u, s in res.shares.items()},
-        "product": round(res.product, 3),
-        "end_to_end": None if res.end_to_end is None else round(res.end_to_end.p_hat, 3),
-        "timesteps": res.total_timesteps,
-        "learn_seconds": round(seconds, 1),
-    }
+from benchmarks.route_chain import chain_config, learn_chain, setup  # noqa: E402
 
 
 def run(
@@ -59,7 +39,6 @@ def run(
     layout: int = 0,
 ) -> dict[str, Any]:
     from refine.explore import ExploreConfig, explore, waypoint_boxes
-    from refine.learn import LearnConfig
     from refine.learn.plan import candidate_switch
     from refine.procedures import Candidate
     from refine.routing import branch_groups, branch_refine, route_refine_boxes
@@ -84,16 +63,7 @@ def run(
     cand = branch_refine(g, edge, groups, details)  # each chain ends in its entry waypoint
     assert isinstance(cand, Candidate), cand
     place_s = time.perf_counter() - t0
-    conf = LearnConfig(
-        edge_timesteps=timesteps,
-        n_eval=300,
-        n_path_eval=300,
-        seed=seed,
-        deterministic=False,
-        stop_at=0.99,
-        confirm=300,
-        shaping="center",
-    )
+    conf = chain_config(timesteps, seed)
     out: dict[str, Any] = {
         "target": target,
         "layout": layout if target != "hundred" else None,
@@ -106,16 +76,12 @@ def run(
         "first_hop_sight": details["hop_sight"][0],
         "place_seconds": round(place_s, 1),
     }
-    t1 = time.perf_counter()
-    res = _learn(cand, edge, src, f, conf, candidate_switch(cand))
-    out["branched"] = _row(res, cand, time.perf_counter() - t1)
+    out["branched"] = learn_chain(cand, edge, src, f, conf, candidate_switch(cand))
     if single:
         entry = (np.asarray(details["entry"]), route.archive.size * cfg.width)
         one = route_refine_boxes(g, edge, boxes, details, entry)
         assert isinstance(one, Candidate)
-        t2 = time.perf_counter()
-        res1 = _learn(one, edge, src, f, conf, [])
-        out["single"] = _row(res1, one, time.perf_counter() - t2)
+        out["single"] = learn_chain(one, edge, src, f, conf)
     out["load_average"] = [round(v, 2) for v in os.getloadavg()]
     return out
 

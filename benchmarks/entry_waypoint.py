@@ -14,7 +14,6 @@ import argparse
 import json
 import os
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -23,29 +22,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.route_chain import chain_graph  # noqa: E402
-
-
-def _learn(cand: Any, edge: Any, g: Any, f: Any, conf: Any) -> dict[str, Any]:
-    from refine.learn import get_learner
-
-    sub = chain_graph(cand.graph, list(cand.route), edge, g.vertices[edge[0]])
-    t0 = time.perf_counter()
-    res = get_learner("dirl", conf).learn(sub, f)
-    est = res.estimates
-    return {
-        "hops": [[a, b, round(est[(a, b)], 3) if (a, b) in est else None] for a, b in cand.route],
-        "product": round(res.product, 3),
-        "end_to_end": None if res.end_to_end is None else round(res.end_to_end.p_hat, 3),
-        "timesteps": res.total_timesteps,
-        "learn_seconds": round(time.perf_counter() - t0, 1),
-    }
+from benchmarks.route_chain import chain_config, learn_chain  # noqa: E402
 
 
 def run(target: str, layout: int, edge: tuple[str, str], seed: int, steps: int) -> dict[str, Any]:
     from refine.app import resolve
     from refine.explore import ExploreConfig, explore, waypoint_boxes
-    from refine.learn import LearnConfig
     from refine.learn.task import EdgeTask
     from refine.procedures import Candidate
     from refine.routing import route_refine_boxes
@@ -59,16 +41,7 @@ def run(target: str, layout: int, edge: tuple[str, str], seed: int, steps: int) 
     assert route is not None, "exploration found no route"
     boxes, details = waypoint_boxes(route, task, starts, cfg)
     entry = (np.asarray(details["entry"]), route.archive.size * cfg.width)
-    conf = LearnConfig(
-        edge_timesteps=steps,
-        n_eval=300,
-        n_path_eval=300,
-        seed=seed,
-        deterministic=False,
-        stop_at=0.99,
-        confirm=300,
-        shaping="center",
-    )
+    conf = chain_config(steps, seed)
     out: dict[str, Any] = {
         "target": target,
         "layout": layout,
@@ -81,7 +54,7 @@ def run(target: str, layout: int, edge: tuple[str, str], seed: int, steps: int) 
     for name, ent in (("with_entry", entry), ("without", None)):
         cand = route_refine_boxes(g, edge, boxes, details, ent)
         assert isinstance(cand, Candidate)
-        out[name] = _learn(cand, edge, g, f, conf)
+        out[name] = learn_chain(cand, edge, g.vertices[edge[0]], f, conf)
     out["load_average"] = [round(v, 2) for v in os.getloadavg()]
     return out
 

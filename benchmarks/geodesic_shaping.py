@@ -116,10 +116,10 @@ class GeoTask(EdgeTask):
 def run(
     edge: tuple[str, str], rooms: list[tuple[int, int]], seed: int, timesteps: int, modes: list[str]
 ) -> dict[str, Any]:
-    from route_chain import chain_graph, retasked, setup
+    from route_chain import chain_config, chain_graph, retasked, setup
 
     from refine.explore import ExploreConfig, explore, waypoint_boxes
-    from refine.learn import LearnConfig, learn
+    from refine.learn import learn
     from refine.routing import route_refine, route_refine_boxes
 
     g, src, f, task, starts = setup(edge, rooms, seed)
@@ -145,16 +145,7 @@ def run(
         chain = list(cand.route) if mode.startswith("hops") else [edge]
         sub = chain_graph(cand.graph if mode.startswith("hops") else g, chain, edge, src)
         fields = {e: geodesic(sight, sub.vertices[e[1]]) for e in chain} if "geo" in mode else {}
-        conf = LearnConfig(
-            edge_timesteps=timesteps,
-            n_eval=300,
-            n_path_eval=300,
-            seed=seed,
-            deterministic=False,
-            stop_at=0.99,
-            confirm=300,
-            shaping="center",
-        )
+        conf = chain_config(timesteps, seed)
         t0 = time.perf_counter()
         with retasked(lambda t, fs=fields: GeoTask(**_fields(t), field_=fs[t.edge]), fields):
             res = learn(sub, f, "dirl", conf)

@@ -79,6 +79,46 @@ def chain_graph(graph: Any, chain: list[Any], edge: tuple[str, str], src: Any) -
     )
 
 
+def chain_config(timesteps: int, seed: int) -> Any:
+    """How the chain benchmarks learn a chain: the run's defaults (sampled actions, a stop at
+    0.99 confirmed by 300 rollouts, centre shaping) with 300 rollouts per estimate."""
+    from refine.learn import LearnConfig
+
+    return LearnConfig(
+        edge_timesteps=timesteps,
+        n_eval=300,
+        n_path_eval=300,
+        seed=seed,
+        deterministic=False,
+        stop_at=0.99,
+        confirm=300,
+        shaping="center",
+    )
+
+
+def learn_chain(
+    cand: Any, edge: tuple[str, str], src: Any, f: Any, conf: Any, switches: Any = ()
+) -> dict[str, Any]:
+    """A candidate's new edges learned alone by DiRL (from ``edge``'s source, region
+    ``src``): per hop its estimate, the shares of any switch, product, end to end, timesteps
+    and seconds."""
+    from refine.learn import get_learner
+
+    sub = chain_graph(cand.graph, list(cand.route), edge, src)
+    t0 = time.perf_counter()
+    res = get_learner("dirl", conf).learn(sub, f, switches=switches)
+    est = res.estimates
+    return {
+        "description": cand.description,
+        "hops": [[a, b, round(est[(a, b)], 3) if (a, b) in est else None] for a, b in cand.route],
+        "shares": {u: np.round(s, 3).tolist() for u, s in res.shares.items()},
+        "product": round(res.product, 3),
+        "end_to_end": None if res.end_to_end is None else round(res.end_to_end.p_hat, 3),
+        "timesteps": res.total_timesteps,
+        "learn_seconds": round(time.perf_counter() - t0, 1),
+    }
+
+
 @contextmanager
 def retasked(change: Callable[[Any], Any], edges: Container[Any]) -> Iterator[None]:
     """Inside, the learners' task of each edge in ``edges`` is ``change(task)``."""

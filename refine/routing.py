@@ -36,7 +36,7 @@ from refine.funnel import Box
 from refine.learn.plan import Switch
 from refine.learn.task import EdgeTask
 from refine.procedures import Candidate, CannotRefine, Outcome
-from refine.waypoints import Hops, plan, seen_many, spread
+from refine.waypoints import Hops, Sight, plan, seen_many, spread
 from spectrl.graph import AbstractGraph, EdgeKey
 from spectrl.regions import Polytope, Region
 
@@ -82,18 +82,16 @@ def explore_refine(
     return route_refine_boxes(g, e, boxes, details, entry)
 
 
-def _sees(route: Route, sources: FloatArray, hops: Hops) -> np.ndarray:
+def _sees(sight: Sight, sources: FloatArray, hops: Hops) -> np.ndarray:
     """Which of ``sources`` see the first waypoint of ``hops`` over explored space."""
-    sight = route.archive.sight()
     t, h = hops.points[:1], hops.half[:1]
     return np.array([seen_many(sight, s[None], t, h)[0][0] > 0 for s in sources], dtype=bool)
 
 
-def _medoid(route: Route, left: FloatArray) -> tuple[int, np.ndarray]:
+def _medoid(sight: Sight, left: FloatArray) -> tuple[int, np.ndarray]:
     """The state of ``left`` that most of the others see in a straight line, and which see
     it: the middle of the largest group that is in sight of itself (a room, say)."""
-    sight = route.archive.sight()
-    see = np.array([[seen_many(sight, s[None], t[None])[0][0] > 0 for t in left] for s in left])
+    see = np.array([seen_many(sight, s[None], left)[0] > 0 for s in left])
     see |= np.eye(len(left), dtype=bool)
     j = int(np.argmax(see.sum(axis=0)))
     return j, see[:, j]
@@ -112,13 +110,14 @@ def branch_groups(
     each group's middle; each group's chain is placed on a search of its own, from the states
     that see its middle (a route from elsewhere leaves the space around them unexplored)."""
     goal = task.target.contains
+    middles = route.archive.sight()  # one sight object: its dense grid is built once
     left = spread(starts, 32)
     n = len(left)
     groups: list[Group] = []
     for k in range(2 * max(1, config.branches)):  # a bound: most rounds make a group
         if not len(left) or len(groups) >= max(1, config.branches):
             break
-        j, near = _medoid(route, left)
+        j, near = _medoid(middles, left)
         own = explore(factory, task, [s[None] for s in left[near]], config, seed + k + 1)
         way = None if own is None else routes_from(own, left[j : j + 1])[0]
         if own is None or way is None:  # no route from it: it takes the nearest group's
@@ -129,7 +128,7 @@ def branch_groups(
         hops = plan(sight, way, config.max_hop, half, left[near], goal, extra)
         if len(hops) == 0:
             break
-        mine = _sees(own, left, hops)
+        mine = _sees(sight, left, hops)
         mine[j] = True
         # a chain costs as much to learn as any other: too few states for one take the
         # nearest group's chain instead
@@ -176,20 +175,13 @@ def route_refine_boxes(
     u, v = e
     if len(boxes) == 0:
         return CannotRefine("route_refine", e, "the explored route needs no waypoint")
-    V = dict(g.vertices)
-    h: dict[str, str | None] = {x: x for x in g.vertices}
-    chain = [u, *_chain(g, e, V, boxes, f"{u}~{v}.", entry), v]
-    h.update({w: None for w in chain[1:-1]})
-    safe = g.edges[e]
-    E = {k: r for k, r in g.edges.items() if k != e}
+    graph, h, (chain,) = _chains(g, e, [(boxes, f"{u}~{v}.", entry)])
     new = tuple(itertools.pairwise(chain))
-    for k in new:
-        E[k] = safe
     unions = sum(len(p) > 1 for p in boxes)
     return Candidate(
         "route_refine",
         e,
-        g.replace(vertices=V, edges=E),
+        graph,
         h,
         new,
         new,
@@ -197,6 +189,25 @@ def route_refine_boxes(
         + (f" ({unions} of them unions of boxes)" if unions else ""),
         dict(details or {}),
     )
+
+
+def _chains(
+    g: AbstractGraph, e: EdgeKey, specs: Sequence[tuple[Sequence[Sequence[Box]], str, Box | None]]
+) -> tuple[AbstractGraph, dict[str, str | None], list[tuple[str, ...]]]:
+    """``g`` with ``e`` replaced by one chain ``u → … → u'`` per (boxes, name prefix, entry),
+    every new edge with safe set ``β(e)``; the witness (every waypoint unmapped) and the
+    chains."""
+    u, v = e
+    safe, V = g.edges[e], dict(g.vertices)
+    E = {k: r for k, r in g.edges.items() if k != e}
+    h: dict[str, str | None] = {x: x for x in g.vertices}
+    chains: list[tuple[str, ...]] = []
+    for boxes, prefix, entry in specs:
+        chain = (u, *_chain(g, e, V, boxes, prefix, entry), v)
+        h.update({w: None for w in chain[1:-1]})
+        E.update({k: safe for k in itertools.pairwise(chain)})
+        chains.append(chain)
+    return g.replace(vertices=V, edges=E), h, chains
 
 
 def _chain(
@@ -236,18 +247,15 @@ def branch_refine(
     u, v = e
     if len(groups) < 2:
         return CannotRefine("route_refine", e, "one chain serves every start state")
-    safe = g.edges[e]
-    V = dict(g.vertices)
-    E = {k: r for k, r in g.edges.items() if k != e}
-    h: dict[str, str | None] = {x: x for x in g.vertices}
-    chains: list[tuple[str, ...]] = []
-    for b, (_, hops, entry) in enumerate(groups):
-        boxes = [[(c, r)] for c, r in zip(hops.points, hops.half, strict=True)]
-        chain = [u, *_chain(g, e, V, boxes, f"{u}~{v}.b{b + 1}.", entry), v]
-        h.update({w: None for w in chain[1:-1]})
-        chains.append(tuple(chain))
-        for k in itertools.pairwise(chain):
-            E[k] = safe
+    specs = [
+        (
+            [[(c, r)] for c, r in zip(hops.points, hops.half, strict=True)],
+            f"{u}~{v}.b{b + 1}.",
+            entry,
+        )
+        for b, (_, hops, entry) in enumerate(groups)
+    ]
+    graph, h, chains = _chains(g, e, specs)
     switch = Switch(u, tuple(chains), tuple(a for a, _, _ in groups))
     new = tuple(k for c in chains for k in itertools.pairwise(c))
     info = {
@@ -262,7 +270,7 @@ def branch_refine(
     return Candidate(
         "route_refine",
         e,
-        g.replace(vertices=V, edges=E),
+        graph,
         h,
         new,
         new,

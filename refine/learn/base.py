@@ -10,7 +10,7 @@ from typing import Any, ClassVar
 
 from envs.edge import EdgeEnvFactory
 from refine.learn.config import LearnConfig
-from refine.learn.plan import Switch, live_switches
+from refine.learn.plan import Switch
 from refine.learn.policy import EdgePolicy
 from refine.learn.result import LearnResult
 from refine.learn.session import Session
@@ -55,7 +55,7 @@ class Learner(ABC):
                 raise LearnError(
                     f"reused policy for {e[0]!r} -> {e[1]!r}: not an edge of the graph"
                 )
-        session = Session(self.name, graph, factory, cfg, live_switches(graph, switches))
+        session = Session(self.name, graph, factory, cfg, switches)
         session.on_edge = on_edge
         session.executor = executor
         self._run(session, dict(reuse or {}))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -28,7 +28,7 @@ from refine.learn.callbacks import (
 from refine.learn.config import LearnConfig
 from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
 from refine.learn.path import PathRollouts, run_path
-from refine.learn.plan import Plan, Switch, best_plan, plan_value
+from refine.learn.plan import Plan, Switch, best_plan, live_switches, plan_value
 from refine.learn.policy import EdgePolicy, edge_tag
 from refine.learn.ppo import set_threads
 from refine.learn.result import LearnResult, best_path, edge_seed
@@ -58,7 +58,7 @@ class Session:
         graph: AbstractGraph,
         factory: EdgeEnvFactory,
         config: LearnConfig,
-        switches: Mapping[str, Switch] | None = None,
+        switches: Sequence[Switch] = (),
     ) -> None:
         if graph.dim != factory.state_dim:
             raise LearnError(
@@ -70,7 +70,7 @@ class Session:
         self.learner = learner
         self.graph = graph
         #: per vertex, the switch whose chains its runs take by their state (§7b)
-        self.switches = {u: w for u, w in (switches or {}).items() if w.holds(graph)}
+        self.switches = live_switches(graph, switches)
         self.factory = factory
         self.config = config
         #: called with every newly trained edge policy once it is evaluated (checkpointing)
@@ -372,8 +372,9 @@ class Session:
     def result(self) -> LearnResult:
         est = {e: r.p_hat for e, r in self.rollouts.items()}
         plan: Plan | None
+        shares = self.shares()
         if self.switches:
-            plan, prod = best_plan(self.graph, est, self.switches, self.shares())
+            plan, prod = best_plan(self.graph, est, self.switches, shares)
             path = None if plan is None else plan.main_path
         else:
             path, prod = best_path(self.graph, est)
@@ -384,7 +385,7 @@ class Session:
             # the plan's value with every edge at its lower, then its upper Wilson bound
             lo = {e: r.ci95()[0] for e, r in self.rollouts.items()}
             hi = {e: r.ci95()[1] for e, r in self.rollouts.items()}
-            ci = (plan_value(plan, lo, self.shares()), plan_value(plan, hi, self.shares()))
+            ci = (plan_value(plan, lo, shares), plan_value(plan, hi, shares))
             if self.config.n_path_eval > 0:
                 e2e = self._end_to_end(plan)
         if self._tb:
@@ -418,5 +419,5 @@ class Session:
             frozenset(self.reused),
             list(self.history),
             plan=plan,
-            shares=self.shares(),
+            shares=shares,
         )
