@@ -4,7 +4,7 @@ DiRL with the switch that sends each run along its group's chain; against the si
 from the same exploration, learned with the same options.
 
 Run: ``python benchmarks/branch_chain.py [--seed S] [--edge M2,M3] [--room "7,1;8,1;7,2;8,2"]
-[--branches 4] [--timesteps 80000] [--single]``, or on another target's own edge, e.g.
+[--branches 4] [--timesteps 80000] [--single] [--quick]``, or on another target's own edge, e.g.
 ``--target random100 --layout 0 --edge START_1,M2`` (its starts drawn from the spec's
 initial region). Results: ``benchmarks/results/branch_chain.json`` (one row
 per run, with the load average: the machine is shared).
@@ -43,8 +43,13 @@ def run(
     from refine.procedures import Candidate
     from refine.routing import branch_groups, branch_refine, route_refine_boxes
 
+    cfg = ExploreConfig(branches=branches)
     if target == "hundred":
         g, src, f, task, starts = setup(edge, rooms, seed)
+    elif target == "quick":
+        g, src, f, task, starts = quick_setup(seed)
+        edge = ("S", "T")
+        cfg = ExploreConfig(steps=400_000, batch=128, off_path=20, branches=branches)
     else:  # the edge as the target's spec has it, from its source's own start states
         from refine.app import resolve
         from refine.learn.task import EdgeTask
@@ -54,7 +59,6 @@ def run(
         src = g.vertices[edge[0]]
         task = EdgeTask.from_graph(g, edge, f.bounds, shaping="region")
         starts = f.initial_states(np.random.default_rng(seed), 50)
-    cfg = ExploreConfig(branches=branches)
     t0 = time.perf_counter()
     route = explore(f, task, [s[None] for s in starts], cfg, seed)
     assert route is not None, "exploration found no route"
@@ -66,7 +70,7 @@ def run(
     conf = chain_config(timesteps, seed)
     out: dict[str, Any] = {
         "target": target,
-        "layout": layout if target != "hundred" else None,
+        "layout": layout if target not in ("hundred", "quick") else None,
         "edge": list(edge),
         "rooms": [list(r) for r in rooms],
         "seed": seed,
@@ -86,7 +90,23 @@ def run(
     return out
 
 
-def main() -> None:
+def quick_setup(seed: int) -> tuple[Any, Any, Any, Any, np.ndarray]:
+    """dirl9 with a source of two rooms and a room between them (no first waypoint in sight
+    of both: two groups) and a target two rooms up, for the test-sized run."""
+    import envs
+    from refine.learn.task import EdgeTask
+    from spectrl.graph import AbstractGraph
+    from spectrl.regions import Region
+
+    src = Region(2, Region.box([1, 1], [7, 7]).pieces + Region.box([21, 1], [27, 7]).pieces)
+    V = {"S": src, "T": Region.box([11, 21], [17, 27])}
+    g = AbstractGraph(2, V, {("S", "T"): Region.universe(2)}, "S", frozenset({"T"}))
+    f = envs.edge_env_factory("dirl9", initial=src)
+    task = EdgeTask.from_graph(g, ("S", "T"), f.bounds, shaping="region")
+    return g, src, f, task, f.initial_states(np.random.default_rng(seed), 24)
+
+
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--target", default="hundred", help="hundred, or e.g. random100")
     ap.add_argument("--layout", type=int, default=0, help="the layout of random100")
@@ -97,7 +117,10 @@ def main() -> None:
     ap.add_argument("--timesteps", type=int, default=80_000)
     ap.add_argument("--single", action="store_true", help="also learn the single chain")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/branch_chain.json"))
-    a = ap.parse_args()
+    ap.add_argument("--quick", action="store_true", help="test-sized: dirl9, 2048 per hop")
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.target, a.timesteps = "quick", 2048
     import torch
 
     torch.set_num_threads(1)

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from refine.learn import LearnResult
-from refine.learn.plan import Switch
+from refine.learn.plan import Switch, edge_gains
 from refine.procedures import Candidate, CannotRefine, Outcome
 from spectrl.graph import AbstractGraph, EdgeKey
 
@@ -63,15 +63,21 @@ def weak_edges(
     """Learned edges below ``p`` that were not tried yet, or whose estimate has changed since
     they were tried (``done``: the estimate then, None if unknown): those on the best path
     first, then the rest; each group weakest first, ties in path order (the edge that blocks a
-    path is the one to repair)."""
+    path is the one to repair). With switches on the plan, its edges come by what their
+    repair would gain end to end (:func:`~refine.learn.plan.edge_gains`): a weak chain that
+    few runs take waits for one that many take."""
     weak = [
         e
         for e, ro in result.rollouts.items()
         if ro.p_hat < threshold and (e not in done or changed(done[e], ro.p_hat))
     ]
-    on_path = result.plan.edges if result.plan is not None else []
-    first = [e for e in on_path if e in weak]
-    first.sort(key=lambda e: result.rollouts[e].p_hat)  # stable: ties keep path order
+    plan = result.plan
+    first = [e for e in (plan.edges if plan is not None else []) if e in weak]
+    if plan is not None and plan.switches:  # a chain counts by the share of runs it takes
+        gain = edge_gains(plan, result.estimates, result.shares)
+        first.sort(key=lambda e: -gain[e])
+    else:
+        first.sort(key=lambda e: result.rollouts[e].p_hat)  # stable: ties keep path order
     rest = sorted((e for e in weak if e not in first), key=lambda e: result.rollouts[e].p_hat)
     return first + rest
 

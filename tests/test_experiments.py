@@ -45,3 +45,19 @@ def test_random100_quick_on_an_unseen_layout(tmp_path: Path) -> None:
     for when in ("initial", "final"):
         est = row[when]
         assert est["measured"] or "not measured" in est["note"]
+
+
+def test_branch_chain_quick(tmp_path: Path) -> None:
+    """The branched-chain benchmark end to end at a test size: two groups, both chains and
+    the single chain learned, every number in range."""
+    import branch_chain
+
+    out = tmp_path / "branch.json"
+    branch_chain.main(["--quick", "--single", "--out", str(out)])
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["target"] == "quick" and row["edge"] == ["S", "T"] and len(row["groups"]) == 2
+    assert len(row["branched"]["shares"]["S"]) == 2
+    for way in ("branched", "single"):
+        res = row[way]
+        assert 0.0 <= res["product"] <= 1.0 and res["timesteps"] > 0
+        assert res["hops"][-1][1] == "T"

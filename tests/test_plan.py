@@ -3,6 +3,8 @@ counts each chain by its share; the end-to-end runs, DiRL and the loop's scoring
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -15,10 +17,12 @@ from refine.learn.plan import (
     best_plan,
     candidate_switch,
     chain_switches,
+    edge_gains,
     live_switches,
     plan_value,
 )
 from refine.learn.result import best_path
+from refine.scoring import weak_edges
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph
 from spectrl.pathfollow import PathFollower
@@ -66,6 +70,24 @@ def test_a_switch_selects_by_the_nearest_anchor_and_round_trips() -> None:
         chain_switches([{"info": {}}, {"info": {"switch": {"at": "S"}}}])
 
 
+def test_a_switch_follows_a_later_refinement_of_its_chains() -> None:
+    g, sw = _diamond()
+    U = Region.universe(2)
+    # B -> T refined into B -> W -> T, S -> A into S -> V -> A (a new first edge)
+    V = {**g.vertices, "W": _box(6, 6, 7, 7), "V": _box(1, 3, 2, 4)}
+    E = {k: r for k, r in g.edges.items() if k not in {("B", "T"), ("S", "A")}}
+    E |= {("B", "W"): U, ("W", "T"): U, ("S", "V"): U, ("V", "A"): U}
+    refined = AbstractGraph(2, V, E, "S", frozenset({"T"}))
+    live = live_switches(refined, [sw])["S"]
+    assert live.chains == (("S", "V", "A", "T"), ("S", "B", "W", "T"))
+    assert live.holds(refined)
+    assert all(a is b for a, b in zip(live.anchors, sw.anchors, strict=True))
+    assert sw.reattach(g) is sw
+    # no way from B to T but the chain of A: the switch is gone, not rerouted through A
+    cut = refined.replace(edges={k: r for k, r in E.items() if k != ("W", "T")} | {("B", "A"): U})
+    assert live_switches(cut, [sw]) == {}
+
+
 def test_the_best_plan_takes_the_switch_only_when_its_shares_make_it_better() -> None:
     g, sw = _diamond()
     est = {("S", "A"): 0.9, ("A", "T"): 1.0, ("S", "B"): 0.8, ("B", "T"): 0.5, ("S", "T"): 0.6}
@@ -85,6 +107,28 @@ def test_the_best_plan_takes_the_switch_only_when_its_shares_make_it_better() ->
     plan, value = best_plan(g, est, {}, {})
     path, prod = best_path(g, est)
     assert plan is not None and plan.main_path == path and value == pytest.approx(prod)
+
+
+def test_edge_gains_weigh_a_chain_by_its_share() -> None:
+    g, sw = _diamond()
+    est = {("S", "A"): 0.9, ("A", "T"): 0.5, ("S", "B"): 0.9, ("B", "T"): 0.2, ("S", "T"): 0.0}
+    shares = {"S": np.array([0.9, 0.1])}
+    plan, _ = best_plan(g, est, {"S": sw}, shares)
+    assert plan is not None and plan.switches == [sw]
+    gain = edge_gains(plan, est, shares)
+    assert gain[("A", "T")] == pytest.approx(0.9 * 0.9 * 0.5)
+    assert gain[("B", "T")] == pytest.approx(0.1 * 0.9 * 0.8)
+    assert gain[("S", "A")] == pytest.approx(0.9 * 0.1 * 0.5)
+    # the loop repairs the chain most runs take first, though the other's edge is weaker
+    ro = {e: SimpleNamespace(p_hat=p) for e, p in est.items()}
+    res = SimpleNamespace(rollouts=ro, plan=plan, estimates=est, shares=shares)
+    assert weak_edges(res, 0.99, {})[:2] == [("A", "T"), ("B", "T")]  # type: ignore[arg-type]
+    # along a path the gains order the edges as their estimates do
+    line = {("S", "A"): 0.7, ("A", "T"): 0.4, ("S", "T"): 0.1}
+    path_plan, _ = best_plan(g, line, {}, {})
+    assert path_plan is not None
+    gain = edge_gains(path_plan, line, {})
+    assert gain[("A", "T")] > gain[("S", "A")]
 
 
 def test_the_follower_routes_each_run_by_its_successor() -> None:

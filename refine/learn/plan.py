@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -83,6 +84,30 @@ class Switch:
         """Whether every chain is a path of ``graph`` (a later step may have refined it away)."""
         return self.dim == graph.dim and all(e in graph.edges for e in self.edges)
 
+    def reattach(self, graph: AbstractGraph) -> Switch | None:
+        """This switch on ``graph``, where a later step may have refined a chain's edge
+        ``x → y`` into ``x → w₁ → … → y``: the edge is replaced by the shortest path of
+        ``graph`` from ``x`` to ``y`` through vertices on no chain, the anchors kept (the
+        groups are the same start states). ``None`` if a chain's vertex is gone, no such path
+        exists or two chains would share their first edge."""
+        if self.at not in graph.vertices or self.dim != graph.dim:
+            return None
+        if self.holds(graph):
+            return self
+        on = {v for c in self.chains for v in c}
+        chains = []
+        for c in self.chains:
+            out = [c[0]]
+            for x, y in pairwise(c):
+                hop = [y] if (x, y) in graph.edges else _detour(graph, x, y, on)
+                if hop is None:
+                    return None
+                out += hop
+            chains.append(tuple(out))
+        if len({c[1] for c in chains}) < len(chains):
+            return None
+        return Switch(self.at, tuple(chains), self.anchors)
+
     def to_json(self) -> dict[str, Any]:
         return {
             "at": self.at,
@@ -102,6 +127,29 @@ class Switch:
             raise LearnError(f"{where}: not a switch ({exc})") from exc
 
 
+def _detour(graph: AbstractGraph, x: str, y: str, avoid: set[str]) -> list[str] | None:
+    """The shortest path ``x → … → y`` of ``graph`` (without ``x``) whose interior avoids
+    ``avoid``, ties broken by name; ``None`` if there is none."""
+    if x not in graph.vertices or y not in graph.vertices:
+        return None
+    parent: dict[str, str] = {x: x}
+    frontier = [x]
+    while frontier and y not in parent:
+        nxt = []
+        for u in frontier:
+            for v in sorted(graph.successors(u)):
+                if v not in parent and (v == y or v not in avoid):
+                    parent[v] = u
+                    nxt.append(v)
+        frontier = [v for v in nxt if v != y]
+    if y not in parent:
+        return None
+    path = [y]
+    while parent[path[-1]] != x:
+        path.append(parent[path[-1]])
+    return path[::-1]
+
+
 def chain_switches(steps: Sequence[Mapping[str, Any]]) -> list[Switch]:
     """The switches recorded by the accepted steps of a certified chain (``info.switch``)."""
     out = []
@@ -119,8 +167,13 @@ def candidate_switch(cand: Any) -> list[Switch]:
 
 
 def live_switches(graph: AbstractGraph, switches: Sequence[Switch]) -> dict[str, Switch]:
-    """The switches whose chains are all still in ``graph``, by vertex (a later one wins)."""
-    return {s.at: s for s in switches if s.at in graph.vertices and s.holds(graph)}
+    """The switches whose chains are still paths of ``graph`` (re-attached where a later
+    step refined one of their edges: :meth:`Switch.reattach`), by vertex (a later one wins)."""
+    out = {}
+    for s in switches:
+        if (live := s.reattach(graph)) is not None:
+            out[s.at] = live
+    return out
 
 
 #: the edge (index into the plan's edges) each run starts on, from its first state
@@ -289,6 +342,13 @@ def plan_value(
     plan: Plan, estimates: Mapping[EdgeKey, float], shares: Mapping[str, FloatArray]
 ) -> float:
     """The value of ``plan`` under ``estimates`` (e.g. the edges' lower bounds)."""
+    return _values(plan, estimates, shares)[plan.source]
+
+
+def _values(
+    plan: Plan, estimates: Mapping[EdgeKey, float], shares: Mapping[str, FloatArray]
+) -> dict[str, float]:
+    """Per vertex a run of ``plan`` can reach, its value from there on."""
     memo: dict[str, float] = {}
 
     def v(u: str) -> float:
@@ -301,4 +361,34 @@ def plan_value(
                 memo[u] = _value(u, nxt, estimates, {h: v(h) for h in heads}, shares)
         return memo[u]
 
-    return v(plan.source)
+    v(plan.source)
+    return memo
+
+
+def edge_gains(
+    plan: Plan, estimates: Mapping[EdgeKey, float], shares: Mapping[str, FloatArray]
+) -> dict[EdgeKey, float]:
+    """Per edge of ``plan``, what the plan's value would gain were the edge certain: the
+    share of runs that take it, times its failure rate, times the value from its head on.
+    Along a path this orders the edges as their estimates do; a switch's chains count by
+    the share of runs they take."""
+    value = _values(plan, estimates, shares)
+    edges = plan.edges
+    indeg: dict[str, int] = {}
+    for _, h in edges:
+        indeg[h] = indeg.get(h, 0) + 1
+    reach, gains = {plan.source: 1.0}, {}
+    todo = [plan.source]
+    while todo:  # the plan's vertices in topological order: a vertex once all its ways in
+        u = todo.pop()
+        out = [(a, h) for a, h in edges if a == u]
+        nxt = plan.step.get(u)
+        w = shares.get(u, np.zeros(len(out))) if isinstance(nxt, Switch) else np.ones(len(out))
+        for (_, h), share in zip(out, w, strict=True):
+            p, took = estimates.get((u, h), 0.0), reach.get(u, 0.0) * float(share)
+            gains[(u, h)] = took * (1.0 - p) * value.get(h, 0.0)
+            reach[h] = reach.get(h, 0.0) + took * p
+            indeg[h] -= 1
+            if indeg[h] == 0:
+                todo.append(h)
+    return gains
