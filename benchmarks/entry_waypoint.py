@@ -22,25 +22,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.route_chain import chain_config, learn_chain  # noqa: E402
+from benchmarks.route_chain import chain_config, learn_chain, placed  # noqa: E402
 
 
 def run(target: str, layout: int, edge: tuple[str, str], seed: int, steps: int) -> dict[str, Any]:
-    from refine.app import resolve
-    from refine.explore import ExploreConfig, explore, waypoint_boxes
-    from refine.learn.task import EdgeTask
     from refine.procedures import Candidate
     from refine.routing import route_refine_boxes
 
-    tgt = resolve(target, layout)
-    g, f = tgt.graph, tgt.factory
-    task = EdgeTask.from_graph(g, edge, f.bounds, shaping="region")
-    starts = f.initial_states(np.random.default_rng(seed), 50)
-    cfg = ExploreConfig()
-    route = explore(f, task, [s[None] for s in starts], cfg, seed)
-    assert route is not None, "exploration found no route"
-    boxes, details = waypoint_boxes(route, task, starts, cfg)
-    entry = (np.asarray(details["entry"]), route.archive.size * cfg.width)
+    at = placed(target, layout, edge, seed)
+    g, f, entry = at["graph"], at["factory"], at["entry"]
     conf = chain_config(steps, seed)
     out: dict[str, Any] = {
         "target": target,
@@ -48,11 +38,11 @@ def run(target: str, layout: int, edge: tuple[str, str], seed: int, steps: int) 
         "edge": list(edge),
         "seed": seed,
         "timesteps_per_edge": steps,
-        "centre_of_target": np.round(task.target_point, 2).tolist(),
+        "centre_of_target": np.round(at["task"].target_point, 2).tolist(),
         "entry": np.round(entry[0], 2).tolist(),
     }
     for name, ent in (("with_entry", entry), ("without", None)):
-        cand = route_refine_boxes(g, edge, boxes, details, ent)
+        cand = route_refine_boxes(g, edge, at["boxes"], at["details"], ent)
         assert isinstance(cand, Candidate)
         out[name] = learn_chain(cand, edge, g.vertices[edge[0]], f, conf)
     out["load_average"] = [round(v, 2) for v in os.getloadavg()]

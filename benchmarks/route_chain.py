@@ -66,6 +66,32 @@ def setup(
     return g, src, f, task, starts
 
 
+def placed(target: str, layout: int, edge: tuple[str, str], seed: int) -> dict[str, Any]:
+    """``edge`` of a target's own spec explored once from 50 of its initial states and its
+    waypoints placed: the graph, factory, task, waypoint boxes, details and entry waypoint."""
+    from refine.app import resolve
+    from refine.explore import ExploreConfig, explore, waypoint_boxes
+    from refine.learn.task import EdgeTask
+
+    tgt = resolve(target, layout)
+    g, f = tgt.graph, tgt.factory
+    task = EdgeTask.from_graph(g, edge, f.bounds, shaping="region")
+    starts = f.initial_states(np.random.default_rng(seed), 50)
+    cfg = ExploreConfig()
+    route = explore(f, task, [s[None] for s in starts], cfg, seed)
+    assert route is not None, "exploration found no route"
+    boxes, details = waypoint_boxes(route, task, starts, cfg)
+    entry = (np.asarray(details["entry"]), route.archive.size * cfg.width)
+    return {
+        "graph": g,
+        "factory": f,
+        "task": task,
+        "boxes": boxes,
+        "details": details,
+        "entry": entry,
+    }
+
+
 def chain_graph(graph: Any, chain: list[Any], edge: tuple[str, str], src: Any) -> Any:
     """The graph of ``chain`` alone (from ``edge``'s source, whose region is ``src``)."""
     from spectrl.graph import AbstractGraph
@@ -111,6 +137,7 @@ def learn_chain(
     return {
         "description": cand.description,
         "hops": [[a, b, round(est[(a, b)], 3) if (a, b) in est else None] for a, b in cand.route],
+        "hop_timesteps": [res.timesteps.get((a, b)) for a, b in cand.route],
         "shares": {u: np.round(s, 3).tolist() for u, s in res.shares.items()},
         "product": round(res.product, 3),
         "end_to_end": None if res.end_to_end is None else round(res.end_to_end.p_hat, 3),

@@ -400,3 +400,40 @@ def test_learning_leaves_nothing_in_the_temp_directory(
     g, f = nine
     learn(g, f, "dirl", tiny_config(), seed=0)
     assert not list(tmp_path.glob("SB3-*"))  # SB3's default logger makes one per learn()
+
+
+def test_warm_start_begins_from_the_policy_of_the_edge_into_the_source(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    g, f = nine
+    e1 = ("START", "R20")
+    e2 = ("R20", sorted(g.successors("R20"))[0])
+    s = Session("dirl", g, f, tiny_config(warm_start=True, stop_at=0.9, confirm=8))
+    s.set_starts("START", None)
+    assert s.job(e1).warm is None  # the source's edges have no edge into them
+    s.train(e1)
+    centre = np.asarray(g.vertices["R20"].chebyshev()[0], np.float64)
+    s.set_starts("R20", np.repeat(centre[None], 8, axis=0), e1)
+    donor = s.policies[e1].model.policy.state_dict()
+    start = s.trainer(e2).policy.model.policy.state_dict()
+    assert all(torch.equal(donor[k], start[k]) for k in donor)
+
+    class Fake:  # the donor already succeeds on e2: probed, confirmed, kept untrained
+        p_hat, successes, n = 1.0, 8, 8
+
+    asked: list[str] = []
+
+    def fake_evaluate(self: EdgeTrainer, n: int, salt: str = "") -> Fake:
+        asked.append(salt)
+        return Fake()
+
+    monkeypatch.setattr(EdgeTrainer, "evaluate", fake_evaluate)
+    s.train(e2)
+    assert s.timesteps[e2] == 0 and asked == ["check0", "confirm0"]
+    after = s.policies[e2].model.policy.state_dict()
+    assert all(torch.equal(donor[k], after[k]) for k in donor)
+    # off by default: a fresh policy, trained
+    cold = Session("dirl", g, f, tiny_config(stop_at=0.9, confirm=8))
+    cold.policies[e1], cold.starts = s.policies[e1], dict(s.starts)
+    cold.via["R20"] = e1
+    assert cold.job(e2).warm is None

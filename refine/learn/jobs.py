@@ -10,7 +10,9 @@ cluster; the environment factory is the only other input.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +41,7 @@ class EdgeJob:
     horizon: int
     pool: FloatArray | None = None
     prefix: Prefix | None = None
+    warm: Mapping[str, Any] | None = None
 
     def seed(self, salt: str) -> int:
         return edge_seed(self.config.seed, self.edge, salt)

@@ -178,7 +178,16 @@ class Session:
             self.horizon,
             pool=pool,
             prefix=self.prefix(u) if self.replays and not source else None,
+            warm=self._donor(u),
         )
+
+    def _donor(self, u: str) -> dict[str, Any] | None:
+        """With ``warm_start``, the parameters of the policy of ``u``'s best incoming edge."""
+        via = self.via.get(u)
+        if not self.config.warm_start or via is None or via not in self.policies:
+            return None
+        params = self.policies[via].model.policy.state_dict()
+        return {k: v.detach().clone() for k, v in params.items()}
 
     def branch_pool(self, sw: Switch, head: str) -> FloatArray:
         """The start states of ``sw.at`` that take the chain through ``head`` (its group's
