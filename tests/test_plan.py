@@ -190,7 +190,10 @@ def test_a_candidate_without_a_switch_brings_none() -> None:
     assert Plan.linear(_diamond()[0], ("S", "T")).edges == [("S", "T")]
 
 
-def test_dirl_trains_each_chain_from_its_group_and_every_chain_to_the_end() -> None:
+@pytest.mark.parametrize("name", ["dirl", "lsts"])
+def test_a_learner_trains_each_chain_from_its_group_and_every_chain_to_the_end(
+    name: str,
+) -> None:
     from refine.learn import get_learner
     from tests.test_learn import tiny_config
 
@@ -208,7 +211,9 @@ def test_dirl_trains_each_chain_from_its_group_and_every_chain_to_the_end() -> N
     sw = Switch("S", (("S", "A", "T"), ("S", "B", "T")), ([[1.5, 1.5]], [[6.5, 1.5]]))
     f = envs.edge_env_factory("dirl9", initial=src)
     cfg = tiny_config(edge_horizon=40, edge_timesteps=1024, deterministic=False)
-    res = get_learner("dirl", cfg).learn(g, f, switches=[sw], seed=0)
+    # LSTS opens a vertex's edges once an edge into it checks at its threshold
+    learner = get_learner(name, cfg, **({"threshold": 0.3} if name == "lsts" else {}))
+    res = learner.learn(g, f, switches=[sw], seed=0)
     # each first hop ran from its own group's start states only
     assert (res.rollouts[("S", "A")].starts[:, 0] < 4.0).all()
     assert (res.rollouts[("S", "B")].starts[:, 0] > 4.0).all()

@@ -8,7 +8,9 @@ for one chunk (``eval_every`` timesteps) and updates ``Q``. An edge whose check 
 out of the target enter it, starting from the states the learned edge reached. The run stops
 when a final vertex is learned, the active set is empty or ``total_timesteps`` are spent; an
 edge leaves the active set once it has had ``edge_timesteps``, or ``give_up`` timesteps without
-ever reaching its target (see :class:`~refine.learn.base.LearnConfig`).
+ever reaching its target (see :class:`~refine.learn.base.LearnConfig`). The chains of a switch
+(:mod:`refine.learn.plan`) each serve their own runs: every one is trained to its end, and a
+vertex keeps the start states of the chain that learned it first.
 """
 
 from __future__ import annotations
@@ -59,18 +61,24 @@ class LSTS(Learner):
         active: list[EdgeKey] = []
         q: dict[EdgeKey, float] = {}
         last: dict[EdgeKey, float] = {}
+        # a switch's chains each serve their own runs: all are trained to their ends
+        chained = {e for sw in session.switches.values() for e in sw.edges}
+        closed: set[EdgeKey] = set()
 
         def learn_vertex(e: EdgeKey) -> None:
             v = e[1]
+            closed.add(e)
+            if v in learned_vertices:  # another chain got there first: its starts stay
+                return
             learned_vertices.add(v)
             session.set_starts(v, session.rollouts[e].reached_states, e)
-            active[:] = [a for a in active if a[1] != v]
+            active[:] = [a for a in active if a[1] != v or a in chained]
             open_edges(v)
 
         def open_edges(u: str) -> None:
             for v in sorted(g.successors(u)):
                 e = (u, v)
-                if v in learned_vertices or e in active:
+                if (v in learned_vertices and e not in chained) or e in active or e in closed:
                     continue
                 if e in reuse:  # evaluate once from the new starts; never trained
                     session.reuse(e, reuse[e])
@@ -82,7 +90,11 @@ class LSTS(Learner):
                 q[e] = 1.0
 
         open_edges(g.source)
-        while active and session.global_steps < budget and not (learned_vertices & g.finals):
+        while active and session.global_steps < budget:
+            if learned_vertices & g.finals:  # only the chains still waiting go on
+                active[:] = [a for a in active if a in chained]
+                if not active:
+                    break
             if rng.random() < self.epsilon:
                 e = active[int(rng.integers(len(active)))]
             else:
@@ -100,6 +112,7 @@ class LSTS(Learner):
                 and session.never_reached(e)
             ):
                 active.remove(e)
+                closed.add(e)
                 session.final_eval(e)
         for e in session.policies:
             if e not in session.rollouts:
