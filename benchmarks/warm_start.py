@@ -6,8 +6,9 @@ the target" can carry over from hop to hop; the question is how many timesteps i
 what it costs in success.
 
 Run: ``python benchmarks/warm_start.py [--target random100] [--layout 0] [--edge START_1,M2]
-[--seed 0] [--timesteps 80000]``. Results: ``benchmarks/results/warm_start.json`` (one row per
-run, with the load average: the machine is shared).
+[--seed 0] [--timesteps 80000] [--ways cold,warm]``. Results:
+``benchmarks/results/warm_start.json`` (one row per run, with the load average: the machine is
+shared).
 """
 
 from __future__ import annotations
@@ -25,7 +26,14 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.route_chain import chain_config, learn_chain, placed  # noqa: E402
 
 
-def run(target: str, layout: int, edge: tuple[str, str], seed: int, steps: int) -> dict[str, Any]:
+def run(
+    target: str,
+    layout: int,
+    edge: tuple[str, str],
+    seed: int,
+    steps: int,
+    ways: tuple[str, ...] = ("cold", "warm"),
+) -> dict[str, Any]:
     from refine.procedures import Candidate
     from refine.routing import route_refine_boxes
 
@@ -42,7 +50,8 @@ def run(target: str, layout: int, edge: tuple[str, str], seed: int, steps: int) 
         "timesteps_per_edge": steps,
         "hops": len(cand.route),
     }
-    for name, warm in (("cold", False), ("warm", True)):
+    for name in ways:  # the placement is deterministic: one way per run compares too
+        warm = name == "warm"
         res = learn_chain(cand, edge, g.vertices[edge[0]], f, conf.replace(warm_start=warm))
         res["untrained_hops"] = sum(1 for t in res["hop_timesteps"] if t == 0)
         out[name] = res
@@ -57,13 +66,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--edge", default="START_1,M2")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--timesteps", type=int, default=80_000)
+    ap.add_argument("--ways", default="cold,warm", help="cold, warm or both")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/warm_start.json"))
     a = ap.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
     edge = tuple(a.edge.split(","))
-    row = run(a.target, a.layout, (edge[0], edge[1]), a.seed, a.timesteps)
+    ways = tuple(a.ways.split(","))
+    row = run(a.target, a.layout, (edge[0], edge[1]), a.seed, a.timesteps, ways)
     path = Path(a.out)
     doc = json.loads(path.read_text()) if path.exists() else {"rows": []}
     doc["rows"].append(row)

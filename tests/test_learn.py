@@ -416,7 +416,11 @@ def test_warm_start_begins_from_the_policy_of_the_edge_into_the_source(
     s.set_starts("R20", np.repeat(centre[None], 8, axis=0), e1)
     donor = s.policies[e1].model.policy.state_dict()
     start = s.trainer(e2).policy.model.policy.state_dict()
-    assert all(torch.equal(donor[k], start[k]) for k in donor)
+    actor = [k for k in donor if k.startswith(("mlp_extractor.policy_net", "action_net"))]
+    assert len(actor) >= 2 and all(torch.equal(donor[k], start[k]) for k in actor)
+    # the value function and the action noise start fresh
+    assert not torch.equal(donor["value_net.weight"], start["value_net.weight"])
+    assert torch.equal(start["log_std"], torch.zeros_like(start["log_std"]))
 
     class Fake:  # the donor already succeeds on e2: probed, confirmed, kept untrained
         p_hat, successes, n = 1.0, 8, 8
@@ -431,7 +435,7 @@ def test_warm_start_begins_from_the_policy_of_the_edge_into_the_source(
     s.train(e2)
     assert s.timesteps[e2] == 0 and asked == ["check0", "confirm0"]
     after = s.policies[e2].model.policy.state_dict()
-    assert all(torch.equal(donor[k], after[k]) for k in donor)
+    assert all(torch.equal(donor[k], after[k]) for k in actor)
     # off by default: a fresh policy, trained
     cold = Session("dirl", g, f, tiny_config(stop_at=0.9, confirm=8))
     cold.policies[e1], cold.starts = s.policies[e1], dict(s.starts)

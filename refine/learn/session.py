@@ -182,12 +182,14 @@ class Session:
         )
 
     def _donor(self, u: str) -> dict[str, Any] | None:
-        """With ``warm_start``, the parameters of the policy of ``u``'s best incoming edge."""
+        """With ``warm_start``, the actor of the policy of ``u``'s best incoming edge: its
+        value function and its action noise stay fresh (a value fitted to another target
+        misleads the first updates; a noise already narrowed stops the exploration)."""
         via = self.via.get(u)
         if not self.config.warm_start or via is None or via not in self.policies:
             return None
         params = self.policies[via].model.policy.state_dict()
-        return {k: v.detach().clone() for k, v in params.items()}
+        return {k: v.detach().clone() for k, v in params.items() if _actor(k)}
 
     def branch_pool(self, sw: Switch, head: str) -> FloatArray:
         """The start states of ``sw.at`` that take the chain through ``head`` (its group's
@@ -430,3 +432,8 @@ class Session:
             plan=plan,
             shares=shares,
         )
+
+
+def _actor(key: str) -> bool:
+    """Whether an SB3 ``ActorCriticPolicy`` parameter belongs to the actor's mean."""
+    return key.startswith(("mlp_extractor.policy_net", "action_net", "pi_features_extractor"))

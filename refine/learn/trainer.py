@@ -81,7 +81,7 @@ class EdgeTrainer:
         scaler = ObsScaler.for_space(venv.observation_space) if ppo.scale_obs else None
         model = make_ppo(venv if scaler is None else ScaledVecEnv(venv, scaler), ppo, seed)
         if job.warm is not None:
-            model.policy.load_state_dict(job.warm)
+            model.policy.load_state_dict({**model.policy.state_dict(), **job.warm})
         t = job.task
         return EdgePolicy(
             job.edge, model, ppo, t.target_point, job.horizon, t.params(), 0, seed, scaler
