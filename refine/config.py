@@ -74,7 +74,6 @@ class RunConfig:
     deterministic: bool = _opt(False, "evaluate with deterministic actions (default: sample)")
     unstick: int = _opt(0, "random actions once a run's state stays this many steps (0: off)")
     unstick_steps: int = _opt(4, "how many random actions --unstick takes")
-    warm_start: bool = _opt(False, "an edge's PPO starts from the policy of the edge into it")
     patience: int = _opt(0, "stop an edge after this many checks without improvement (0: never)")
     restarts: int = _opt(0, "retrain an edge short of --stop-at from new seeds")
     stop_at: float = _opt(0.99, "a DiRL edge stops training once its check estimate reaches this")
@@ -134,7 +133,6 @@ class RunConfig:
             stop_at=self.stop_at,
             confirm=self.confirm,
             unstick=Unstick(self.unstick, self.unstick_steps) if self.unstick else None,
-            warm_start=self.warm_start,
         )
 
     def refine_config(self) -> RefineConfig:

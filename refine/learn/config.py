@@ -43,11 +43,6 @@ class LearnConfig:
     * ``deterministic``: evaluate with the policies' deterministic actions.
     * ``unstick``: in checks, estimates and end-to-end runs, random actions for a run whose
       state has stopped changing (:class:`~refine.learn.unstick.Unstick`; ``None``: never).
-    * ``warm_start``: an edge out of a vertex other than the source starts from the actor of
-      the policy of the edge its runs come from (the vertex's best incoming edge; value
-      function and action noise fresh), checked once before any training: a policy that
-      already meets ``stop_at`` there is kept untrained. The rooms observe the angle and
-      distance to the target, so "head for the target" could carry from hop to hop.
     * reward shaping: ``reach_bonus``, ``unsafe_penalty``, ``progress_scale`` (see
       :mod:`refine.learn.task`).
     * ``progress``: a tqdm bar; ``log_dir``: TensorBoard scalars (per-edge success).
@@ -68,7 +63,6 @@ class LearnConfig:
     edge_horizon: int | None = None
     deterministic: bool = True
     unstick: Unstick | None = None
-    warm_start: bool = False
     reach_bonus: float = 10.0
     unsafe_penalty: float = -10.0
     progress_scale: float = 1.0

@@ -10,9 +10,7 @@ cluster; the environment factory is the only other input.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -41,7 +39,6 @@ class EdgeJob:
     horizon: int
     pool: FloatArray | None = None
     prefix: Prefix | None = None
-    warm: Mapping[str, Any] | None = None
 
     def seed(self, salt: str) -> int:
         return edge_seed(self.config.seed, self.edge, salt)

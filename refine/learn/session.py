@@ -178,18 +178,7 @@ class Session:
             self.horizon,
             pool=pool,
             prefix=self.prefix(u) if self.replays and not source else None,
-            warm=self._donor(u),
         )
-
-    def _donor(self, u: str) -> dict[str, Any] | None:
-        """With ``warm_start``, the actor of the policy of ``u``'s best incoming edge: its
-        value function and its action noise stay fresh (a value fitted to another target
-        misleads the first updates; a noise already narrowed stops the exploration)."""
-        via = self.via.get(u)
-        if not self.config.warm_start or via is None or via not in self.policies:
-            return None
-        params = self.policies[via].model.policy.state_dict()
-        return {k: v.detach().clone() for k, v in params.items() if _actor(k)}
 
     def branch_pool(self, sw: Switch, head: str) -> FloatArray:
         """The start states of ``sw.at`` that take the chain through ``head`` (its group's
@@ -432,8 +421,3 @@ class Session:
             plan=plan,
             shares=shares,
         )
-
-
-def _actor(key: str) -> bool:
-    """Whether an SB3 ``ActorCriticPolicy`` parameter belongs to the actor's mean."""
-    return key.startswith(("mlp_extractor.policy_net", "action_net", "pi_features_extractor"))

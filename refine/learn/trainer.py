@@ -80,8 +80,6 @@ class EdgeTrainer:
         )
         scaler = ObsScaler.for_space(venv.observation_space) if ppo.scale_obs else None
         model = make_ppo(venv if scaler is None else ScaledVecEnv(venv, scaler), ppo, seed)
-        if job.warm is not None:
-            model.policy.load_state_dict({**model.policy.state_dict(), **job.warm})
         t = job.task
         return EdgePolicy(
             job.edge, model, ppo, t.target_point, job.horizon, t.params(), 0, seed, scaler
@@ -126,23 +124,11 @@ class EdgeTrainer:
         self.checks.append(check)
         return check
 
-    def probe(self) -> Check:
-        """A check of the warm-started policy before any training."""
-        t0 = time.perf_counter()
-        ro = self.evaluate(self.job.config.n_check, "check0")
-        self.seconds += time.perf_counter() - t0
-        check = Check(self.policy.timesteps, ro.p_hat, self.train_hits)
-        self.checks.append(check)
-        return check
-
     def train(self, callback: TrainCallback) -> EdgePolicy:
         """Train in chunks of ``eval_every`` until ``callback`` says stop."""
         cfg = self.job.config
         callback.init_callback(self)
         callback.on_training_start()
-        if self.job.warm is not None and not self.checks and not callback.on_check(self.probe()):
-            callback.on_training_end()
-            return self.policy
         while True:
             left = cfg.edge_timesteps - self.timesteps
             check = self.chunk(min(cfg.eval_every, max(left, 1)))
