@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -28,7 +29,7 @@ from refine.learn import (
     wilson_interval,
 )
 from spectrl.errors import LearnError
-from spectrl.graph import AbstractGraph, satisfies
+from spectrl.graph import AbstractGraph, EdgeKey, satisfies
 from spectrl.regions import Region
 
 torch.set_num_threads(1)
@@ -400,3 +401,42 @@ def test_learning_leaves_nothing_in_the_temp_directory(
     g, f = nine
     learn(g, f, "dirl", tiny_config(), seed=0)
     assert not list(tmp_path.glob("SB3-*"))  # SB3's default logger makes one per learn()
+
+
+def test_a_reused_edge_from_the_same_starts_keeps_its_estimate(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Rolled out again, the same policy from the same starts gives the same rollouts (they
+    are seeded): the estimate is taken back instead, its steps booked as before."""
+    import refine.learn.session as session_mod
+
+    U = Region.universe(2)
+    # big, near targets in the first room: sampled actions reach them at a tiny budget
+    V = {"S": Region.box([1, 1], [2, 2]), "A": Region.box([0.5, 2.5], [2.5, 4.5])}
+    V["T"] = Region.box([0.5, 4.0], [7.5, 7.5])
+    e, e2 = ("S", "A"), ("A", "T")
+    sub = AbstractGraph(2, V, {e: U, e2: U}, "S", frozenset({"T"}))
+    f = envs.edge_env_factory("dirl9", initial=V["S"])
+    cfg = tiny_config(edge_horizon=40, edge_timesteps=1024, deterministic=False)
+    first = learn(sub, f, "dirl", cfg, seed=2)
+    first.save(tmp_path)
+    fresh = learn(sub, f, "dirl", cfg, seed=2, reuse=load_policies(tmp_path))
+    calls: list[EdgeKey] = []
+    real = session_mod.evaluate
+
+    def counted(job: Any, *a: Any, **kw: Any) -> Any:
+        calls.append(job.edge)
+        return real(job, *a, **kw)
+
+    monkeypatch.setattr(session_mod, "evaluate", counted)
+    again = learn(sub, f, "dirl", cfg, seed=2, reuse=first.policies)
+    assert calls == [] and again.reused == frozenset(first.rollouts) == frozenset({e, e2})
+    for k in first.rollouts:  # the same numbers as rolling out the loaded copies again
+        assert again.rollouts[k] is first.rollouts[k]
+        assert np.array_equal(again.rollouts[k].success, fresh.rollouts[k].success)
+    assert again.eval_steps == fresh.eval_steps
+    # other starts: rolled out again
+    other = learn(sub, f, "dirl", cfg, seed=3, reuse=first.policies)
+    assert e in calls and other.rollouts[e] is not first.rollouts[e]

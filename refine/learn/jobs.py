@@ -10,7 +10,9 @@ cluster; the environment factory is the only other input.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +44,16 @@ class EdgeJob:
 
     def seed(self, salt: str) -> int:
         return edge_seed(self.config.seed, self.edge, salt)
+
+    def estimate_key(self) -> tuple[Any, ...]:
+        """What the job's ``n_eval`` estimate depends on besides its policy and factory: the
+        task, the starts (by digest), the horizon and the seeded draws."""
+        pool = None if self.pool is None else hashlib.sha256(self.pool.tobytes()).hexdigest()
+        t, c = self.task, self.config
+        point = tuple(float(v) for v in t.target_point)
+        draws = (c.n_eval, c.seed, c.deterministic, c.unstick)
+        shape = None if self.pool is None else self.pool.shape
+        return (self.edge, pool, shape, t.target, t.safe, point, self.horizon, *draws)
 
     def sampler(self, factory: EdgeEnvFactory) -> Sampler:
         """Where training episodes start: uniform draws from the pool, or the environment's

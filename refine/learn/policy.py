@@ -44,6 +44,9 @@ class EdgePolicy:
     timesteps: int = 0
     seed: int = 0
     scaler: ObsScaler | None = None
+    #: its latest estimate, by what it depends on (``Session``: a reused edge whose starts
+    #: have not changed gets the same rollouts back instead of rolling them out again)
+    estimates: dict[Any, Any] = field(default_factory=dict, repr=False)
 
     def act(self, obs: NDArray[np.float32], deterministic: bool = True) -> NDArray[np.float32]:
         x = obs if self.scaler is None else self.scaler(obs)
@@ -65,7 +68,8 @@ class EdgePolicy:
     def __getstate__(self) -> dict[str, Any]:
         # An SB3 model holds its training env (closures, simulators); a policy travels as the
         # model's own zip, so jobs can go to worker processes.
-        state = dict(self.__dict__)
+        # the estimates hold their factory: not for worker processes
+        state: dict[str, Any] = {**self.__dict__, "estimates": {}}
         buf = io.BytesIO()
         self.model.save(buf, exclude=["env"])
         state["model"] = buf.getvalue()

@@ -90,6 +90,8 @@ class Session:
         self.seconds: dict[EdgeKey, float] = {}
         self.trainers: dict[EdgeKey, EdgeTrainer] = {}
         self.reused: set[EdgeKey] = set()
+        #: reused edges whose starts had not changed: their estimate is the one they had
+        self.kept: set[EdgeKey] = set()
         self.history: list[dict[str, Any]] = []
         self.eval_steps = 0
         self.global_steps = 0
@@ -263,7 +265,9 @@ class Session:
             done = self.done.pop(edge)
             self.global_steps += done.timesteps
         elif edge in self.trainers:
-            done = finish(self.trainers.pop(edge))
+            tr = self.trainers.pop(edge)
+            done = finish(tr)
+            self._remember(tr.job, done)
         else:
             done = self._evaluate_reused(edge)
         self.record(edge, done)
@@ -272,11 +276,27 @@ class Session:
         return done.rollouts
 
     def _evaluate_reused(self, edge: EdgeKey) -> TrainedEdge:
+        """A reused policy's estimate from its source's starts now; where they are the starts
+        of an estimate it already has, that one (the rollouts are seeded by what the key
+        holds, so they would come out the same; their steps are booked all the same, so a
+        resumed run, which rolls them out again, reports the same numbers)."""
         t0 = time.perf_counter()
-        ro = evaluate(self.job(edge), self.factory, self.policies[edge], self.config.n_eval)
-        return TrainedEdge(
-            self.policies[edge], ro, 0, time.perf_counter() - t0, rollout_steps(ro), [], 0
-        )
+        job, pol = self.job(edge), self.policies[edge]
+        hit = pol.estimates.get(job.estimate_key())
+        if hit is not None and hit[0] is self.factory:
+            ro = hit[1]
+            self.kept.add(edge)
+        else:
+            ro = evaluate(job, self.factory, pol, self.config.n_eval)
+        done = TrainedEdge(pol, ro, 0, time.perf_counter() - t0, rollout_steps(ro), [], 0)
+        self._remember(job, done)
+        return done
+
+    def _remember(self, job: EdgeJob, done: TrainedEdge) -> None:
+        # the latest only (the result holds the same rollouts); a replayed prefix's policies
+        # are part of the starts, which the key does not hold
+        if job.prefix is None:
+            done.policy.estimates = {job.estimate_key(): (self.factory, done.rollouts)}
 
     def record(self, edge: EdgeKey, done: TrainedEdge) -> None:
         """Book a finished edge job."""
@@ -288,7 +308,7 @@ class Session:
         ro = done.rollouts
         lo, hi = ro.ci95()
         if edge in self.reused:
-            how = "reused, re-evaluated"
+            how = "reused, same starts" if edge in self.kept else "reused, re-evaluated"
         else:
             how = f"trained {done.timesteps} timesteps in {done.seconds:.1f} s"
             w = self._writers.get(edge_tag(edge))
