@@ -69,8 +69,11 @@ class PathPolicy:
         options = RunConfig(
             unstick=int(config.get("unstick", RunConfig.unstick)),
             unstick_steps=int(config.get("unstick_steps", RunConfig.unstick_steps)),
+            seed=int(config.get("seed", 0)),
+            layout=int(config.get("layout", RunConfig.layout)),
         )
         self.unstick = options.learn_config().unstick
+        self.layout = options.layout_seed  # the world the run learned in (random100's layout)
         self._observe = self._observer()
         self.reset()
 
@@ -174,7 +177,7 @@ class PathPolicy:
             if not _is_scenario(target):
                 target = str(Path(tmp) / f"{self.spec.name}.toml")
                 self.spec.save(target)
-            factory = resolve(target, int(self.config.get("seed", 0))).factory
+            factory = resolve(target, self.layout).factory
             try:
                 tps = {e: p.target_point for e, p in self.policies.items()}
                 ro = run_path(

@@ -8,6 +8,7 @@ import runpy
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -29,6 +30,28 @@ def test_the_package_exports_the_entry_points_lazily() -> None:
         _ = refine.no_such_name  # type: ignore[attr-defined]
 
 
+def _rollout_builds_the_runs_layout(policy: refine.PathPolicy) -> None:
+    """A run in another layout than its seed (``--layout``, random100) is rolled out in that
+    layout: the world is built from the run's layout, not from its seed."""
+    import refine.app
+
+    asked: list[int] = []
+
+    def resolve(target: str, seed: int = 0) -> Any:
+        asked.append(seed)
+        raise RuntimeError("stop here")
+
+    config = {**policy.config, "seed": 3, "layout": 917}
+    moved = refine.PathPolicy(
+        policy.graph, policy.path, policy.policies, policy.spec, policy.target, config
+    )
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(refine.app, "resolve", resolve)
+        with pytest.raises(RuntimeError, match="stop here"):
+            moved.rollout(4)
+    assert asked == [917]
+
+
 def test_the_api_example_runs_and_the_loaded_policy_reproduces_the_run(tmp_path: Path) -> None:
     example = runpy.run_path(str(ROOT / "examples" / "python_api.py"), run_name="example")
     out = tmp_path / "run"
@@ -42,6 +65,7 @@ def test_the_api_example_runs_and_the_loaded_policy_reproduces_the_run(tmp_path:
     assert again.p_hat == run.end_to_end  # deterministic actions, the run's own seed
     fresh = policy.rollout(24, seed=12345)
     assert fresh.n == 24 and all(t.shape[1] == 2 for t in fresh.trajectories)
+    _rollout_builds_the_runs_layout(policy)
     # a changed export is not read
     doc = json.loads((out / "certified.json").read_text())
     doc["rows"][0][-1] = "12345"

@@ -177,6 +177,14 @@ def test_end_to_end_runs_take_the_chain_their_start_selects() -> None:
         through_a = bool(g.vertices["A"].contains(z).any())
         through_b = bool(g.vertices["B"].contains(z).any())
         assert (through_a, through_b) == (left, not left)
+    fails = ro.failures_by_edge()
+    left = int(sum(z[0, 0] < 4.0 for z in ro.trajectories))
+    assert fails[("S", "A")] == (left, 0, 0) and fails[("S", "B")] == (24 - left, 0, 0)
+    assert fails[("A", "T")][0] + fails[("B", "T")][0] == 24
+    # two steps per edge: every run times out on its first edge, and is charged to it there
+    short = run_path(f, g, plan, pols, points, 24, seed=3, edge_horizon=2).failures_by_edge()
+    assert short[("S", "A")] == (left, left, 0) and short[("S", "B")] == (24 - left, 24 - left, 0)
+    assert short[("A", "T")] == short[("B", "T")] == (0, 0, 0)
     # the path alone sends every run through A
     line = run_path(f, g, ("S", "A", "T"), pols, points, 24, seed=3, edge_horizon=30)
     assert all(g.vertices["A"].contains(z).any() for z in line.trajectories)
@@ -257,3 +265,55 @@ def test_the_saved_path_policy_takes_the_chain_of_its_first_state() -> None:
     with pytest.raises(Exception, match="not in the graph"):
         gone = g.replace(edges={k: r for k, r in g.edges.items() if k != ("B", "T")})
         PathPolicy(gone, ("S", "A", "T"), pols, spec, "dirl9", {}, (sw,))  # type: ignore[arg-type]
+
+
+def test_dirl_starts_a_join_from_the_arrivals_of_every_chain() -> None:
+    """Two chains end at T, one arriving on the left, one on the right: T's out-edge is
+    trained from both sides' arrival states, not from the first chain's alone."""
+    from refine.learn import get_learner
+    from tests.test_learn import tiny_config
+
+    U = Region.universe(2)
+    src = Region(2, _box(*LEFT).pieces + _box(*RIGHT).pieces)
+    V = {
+        "S": src,
+        "A": _box(0.5, 2.5, 2.5, 4.5),
+        "B": _box(5.5, 2.5, 7.5, 4.5),
+        "T": _box(0.5, 4.0, 7.5, 5.5),
+        "G": _box(3.0, 6.5, 5.0, 7.5),
+    }
+    E = {("S", "A"): U, ("A", "T"): U, ("S", "B"): U, ("B", "T"): U, ("T", "G"): U}
+    g = AbstractGraph(2, V, E, "S", frozenset({"G"}))
+    sw = Switch("S", (("S", "A", "T"), ("S", "B", "T")), ([[1.5, 1.5]], [[6.5, 1.5]]))
+    f = envs.edge_env_factory("dirl9", initial=src)
+    cfg = tiny_config(edge_horizon=40, edge_timesteps=1024, deterministic=False)
+    res = get_learner("dirl", cfg).learn(g, f, switches=[sw], seed=0)
+    assert all(res.rollouts[e].successes > 0 for e in [("A", "T"), ("B", "T")])
+    pool = res.rollouts[("T", "G")].starts
+    assert V["T"].contains(pool).all()
+    assert (pool[:, 0] < 4.0).any() and (pool[:, 0] > 4.0).any()
+
+
+def test_a_join_mixes_arrivals_by_share_and_chain_success() -> None:
+    from types import SimpleNamespace
+
+    from refine.learn.joins import _apportion, arrivals, chain_joins
+
+    _, sw = _diamond()
+    assert chain_joins([sw]) == {"T": [(sw, 0), (sw, 1)]}
+    left, right = np.zeros((5, 2)), np.ones((5, 2))
+
+    def ro(p: float, reach: np.ndarray | None = None) -> object:
+        return SimpleNamespace(p_hat=p, successes=int(p * 10), reached_states=reach)
+
+    rollouts = {("S", "A"): ro(1.0), ("A", "T"): ro(0.5, left)}
+    rollouts |= {("S", "B"): ro(1.0), ("B", "T"): ro(1.0, right)}
+    starts = {"S": np.array([[1.5, 1.5]] * 3 + [[6.5, 1.5]])}  # shares 0.75, 0.25
+    rng = np.random.default_rng(0)
+    mixed = arrivals(chain_joins([sw])["T"], rollouts, starts, 40, rng)  # type: ignore[arg-type]
+    assert mixed is not None and len(mixed) == 40
+    assert int((mixed[:, 0] == 0.0).sum()) == 24  # 0.75 * 0.5 against 0.25 * 1.0
+    rollouts[("B", "T")] = ro(0.0, right[:0])
+    assert arrivals(chain_joins([sw])["T"], rollouts, starts, 40, rng) is None  # type: ignore[arg-type]
+    assert _apportion(np.array([0.999, 0.001]), 10) == [9, 1]
+    assert sum(_apportion(np.array([0.2, 0.3, 0.5]), 7)) == 7

@@ -6,10 +6,15 @@ from __future__ import annotations
 import heapq
 import math
 
+import numpy as np
+
 from refine.learn.base import Learner
+from refine.learn.joins import ChainRef, arrivals, chain_joins, last_hop
 from refine.learn.policy import EdgePolicy
+from refine.learn.result import edge_seed
 from refine.learn.session import Session
 from spectrl.graph import EdgeKey
+from spectrl.types import FloatArray
 
 
 class DiRL(Learner):
@@ -33,14 +38,18 @@ class DiRL(Learner):
         session.set_starts(g.source, None)
         chained = {e for sw in session.switches.values() for e in sw.edges}
         on_chain = {a for a, _ in chained}
+        joins = {} if session.replays else chain_joins(session.switches.values())
         ended = False  # a final vertex was popped: only the chains are finished
         while heap:
             c, u = heapq.heappop(heap)
             if u in finished or (ended and u not in on_chain):
                 continue
+            if u in joins and (wait := _pending(joins[u], session, finished, cost)) > c:
+                heapq.heappush(heap, (wait, u))  # until every chain into u is trained
+                continue
             finished.add(u)
             if u != g.source:
-                session.set_starts(u, session.rollouts[parent[u]].reached_states, parent[u])
+                session.set_starts(u, _starts_at(session, u, parent[u], joins), parent[u])
             if u in g.finals:
                 ended = True
                 if not any(v in on_chain and v not in finished for _, v in heap):
@@ -61,8 +70,38 @@ class DiRL(Learner):
                 ro = session.final_eval(e)
                 if ro.successes == 0:
                     continue
-                nc = c - math.log(ro.p_hat)
+                nc = cost[u] - math.log(ro.p_hat)
                 if nc < cost.get(v, math.inf) - 1e-12:
                     cost[v] = nc
                     parent[v] = e
                     heapq.heappush(heap, (nc, v))
+
+
+def _pending(
+    refs: list[ChainRef], session: Session, finished: set[str], cost: dict[str, float]
+) -> float:
+    """The cost after which the last chain into a join that can still arrive there will have
+    trained its last hop: the latest first unfinished vertex of such a chain (``-inf`` if every
+    chain is trained or cannot arrive: no vertex of it has been reached)."""
+    wait = -math.inf
+    for sw, i in refs:
+        if last_hop((sw, i)) in session.rollouts:
+            continue
+        y = next((v for v in sw.chains[i][1:-1] if v not in finished), None)
+        if y is not None and y in cost:
+            wait = max(wait, cost[y] + 1e-9)
+    return wait
+
+
+def _starts_at(
+    session: Session, u: str, via: EdgeKey, joins: dict[str, list[ChainRef]]
+) -> FloatArray:
+    """DiRL's reach distribution of ``via``; at a join that ``via`` is a chain into, the
+    arrivals of all its chains (:mod:`refine.learn.joins`)."""
+    refs = joins.get(u, [])
+    if any(last_hop(r) == via for r in refs):
+        rng = np.random.default_rng(edge_seed(session.config.seed, (u, ""), "arrivals"))
+        mixed = arrivals(refs, session.rollouts, session.starts, session.config.n_eval, rng)
+        if mixed is not None:
+            return mixed
+    return session.rollouts[via].reached_states

@@ -9,8 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from envs.edge import EdgeEnvFactory
-from envs.types import BoolArray, FloatArray
-from refine.learn.plan import Plan
+from envs.types import BoolArray, FloatArray, IntArray
+from refine.learn.plan import Plan, Route, Successor
 from refine.learn.rollouts import BatchPolicy
 from refine.learn.seeding import seeded
 from refine.learn.stats import wilson_interval
@@ -30,6 +30,10 @@ class PathRollouts:
     trajectories: tuple[FloatArray, ...]
     satisfied: BoolArray
     completed: BoolArray
+    edges: tuple[EdgeKey, ...] = ()
+    segment: IntArray | None = None  # the index in ``edges`` each run ended on (len: done)
+    timed_out: BoolArray | None = None
+    entered: BoolArray | None = None  # (edge, run): the run was on the edge at some step
 
     @property
     def n(self) -> int:
@@ -41,6 +45,24 @@ class PathRollouts:
 
     def ci95(self) -> tuple[float, float]:
         return wilson_interval(int(self.satisfied.sum()), self.n)
+
+    def failures_by_edge(self) -> dict[EdgeKey, tuple[int, int, int]]:
+        """For each edge the runs that took it, and of those the ones that ended on it
+        unfinished by timing out and by leaving its safe set: ``(entered, timed out, left
+        safe)``. An end-to-end failure is charged to the hop where it happened, from the
+        states the path really hands over, not from the hop's training pool."""
+        out: dict[EdgeKey, tuple[int, int, int]] = {}
+        if self.segment is None or self.timed_out is None or self.entered is None:
+            return out
+        fail = ~self.completed
+        for i, e in enumerate(self.edges):
+            here = fail & (self.segment == i)
+            out[e] = (
+                int(self.entered[i].sum()),
+                int((here & self.timed_out).sum()),
+                int((here & ~self.timed_out).sum()),
+            )
+        return out
 
 
 def path_edges(path: Sequence[str]) -> list[EdgeKey]:
@@ -64,20 +86,11 @@ def run_path(
     leaves the current edge's safe set (and is not in its target). ``unstick``: as for
     :func:`~refine.learn.rollouts.run_edge`. A :class:`~refine.learn.plan.Plan` routes each
     run at its switches by its state; ``target_points`` then holds every edge of the plan."""
-    plan = path if isinstance(path, Plan) else Plan.linear(graph, path) if path else None
-    edges, first, successor = plan.follow() if plan is not None else ([], None, None)
-    if not edges:
-        raise LearnError("a path policy needs a path with at least one edge")
-    for e in edges:
-        if e not in graph.edges:
-            raise LearnError(f"{e[0]!r} -> {e[1]!r} is not an edge of the graph")
-        if e not in policies:
-            raise LearnError(f"no policy for the edge {e[0]!r} -> {e[1]!r}")
+    plan, edges, first, successor = _checked_plan(graph, path, policies)
     k = len(edges)
     rng = np.random.default_rng(seed)
     starts = np.asarray(factory.initial_states(rng, n), dtype=np.float64)
     tps = np.array([np.asarray(target_points[e], np.float64) for e in edges])
-    assert plan is not None
     total = edge_horizon * plan.depth
     targets = [graph.vertices[e[1]] for e in edges]
     follow = PathFollower(
@@ -89,6 +102,7 @@ def run_path(
         None if first is None else first(starts),
     )
     end = np.full(n, total, dtype=np.int64)
+    entered = np.zeros((k, n), dtype=bool)
     S = np.empty((total + 1, n, starts.shape[1]))
     with seeded(seed):  # the policies' action draws depend on this run alone
         venv = factory.make(
@@ -100,6 +114,8 @@ def run_path(
             free = unsticker(unstick, n, venv.action_space, seed)
             for t in range(total + 1):
                 end[follow.observe(S[t])] = t
+                live = np.flatnonzero(follow.alive)
+                entered[follow.segment[live], live] = True
                 if not follow.alive.any() or t == total:
                     break
                 obs = factory.set_targets(venv, tps[np.minimum(follow.segment, k - 1)])
@@ -115,4 +131,38 @@ def run_path(
             venv.close()
     trajs = tuple(np.array(S[: int(end[j]) + 1, j]) for j in range(n))
     sat = np.array([satisfies(graph, z) for z in trajs], dtype=bool)
-    return PathRollouts(plan.main_path, trajs, sat, follow.completed.copy())
+    return _result(plan, trajs, sat, follow, tuple(edges), entered, edge_horizon)
+
+
+def _checked_plan(
+    graph: AbstractGraph, path: Sequence[str] | Plan, policies: Mapping[EdgeKey, BatchPolicy]
+) -> tuple[Plan, list[EdgeKey], Route | None, Successor | None]:
+    """The plan to follow, its edges and its routing, every edge in the graph with a policy."""
+    plan = path if isinstance(path, Plan) else Plan.linear(graph, path) if path else None
+    edges, first, successor = plan.follow() if plan is not None else ([], None, None)
+    if plan is None or not edges:
+        raise LearnError("a path policy needs a path with at least one edge")
+    for e in edges:
+        if e not in graph.edges:
+            raise LearnError(f"{e[0]!r} -> {e[1]!r} is not an edge of the graph")
+        if e not in policies:
+            raise LearnError(f"no policy for the edge {e[0]!r} -> {e[1]!r}")
+    return plan, edges, first, successor
+
+
+def _result(
+    plan: Plan,
+    trajs: tuple[FloatArray, ...],
+    sat: BoolArray,
+    follow: PathFollower,
+    edges: tuple[EdgeKey, ...],
+    entered: BoolArray,
+    edge_horizon: int,
+) -> PathRollouts:
+    last = np.minimum(follow.segment, len(edges) - 1)
+    unfinished = np.flatnonzero(~follow.completed)
+    entered[last[unfinished], unfinished] = True  # also the runs that failed on arriving
+    timed = ~follow.completed & (follow.seg_steps >= edge_horizon)
+    return PathRollouts(
+        plan.main_path, trajs, sat, follow.completed.copy(), edges, last, timed, entered
+    )
