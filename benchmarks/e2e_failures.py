@@ -21,6 +21,31 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
+def timeouts_on(ro: Any, pol: Any, edge: tuple[str, str], most: int = 8) -> dict[str, Any]:
+    """What the runs that timed out on ``edge`` did over its ``horizon`` steps: their
+    distance to the hop's target point at the start, closest and at the end, and how far they
+    moved over the last 50 steps (near 0: stuck)."""
+    import numpy as np
+
+    i = ro.edges.index(edge)
+    tp = np.asarray(pol.policies[edge].target_point, np.float64)
+    rows = []
+    for j in np.flatnonzero(ro.timed_out & (ro.segment == i))[:most]:
+        z = ro.trajectories[j][-pol.horizon - 1 :]
+        d = np.linalg.norm(z - tp, axis=1)
+        moved = float(np.linalg.norm(np.diff(z[-51:], axis=0), axis=1).sum())
+        rows.append(
+            [
+                round(float(d[0]), 2),
+                round(float(d.min()), 2),
+                round(float(d[-1]), 2),
+                round(moved, 2),
+                np.round(z[-1], 2).tolist(),
+            ]
+        )
+    return {"columns": ["d_start", "d_min", "d_end", "moved_last50", "end"], "runs": rows}
+
+
 def measure(run_dir: Path, n: int) -> dict[str, Any]:
     from refine.api import load_policy
 
@@ -44,6 +69,9 @@ def measure(run_dir: Path, n: int) -> dict[str, Any]:
         )
     lost = [h for h in hops if h["e2e_success"] is not None and h["estimate"] is not None]
     lost.sort(key=lambda h: h["e2e_success"] - h["estimate"])
+    worst = sorted(hops, key=lambda h: -(h["timeouts"] + h["left_safe"]))[:5]
+    for h in worst:
+        h["timed_out_runs"] = timeouts_on(ro, pol, tuple(h["edge"]))
     return {
         "run": str(run_dir),
         "n": ro.n,

@@ -440,3 +440,55 @@ def test_a_reused_edge_from_the_same_starts_keeps_its_estimate(
     # other starts: rolled out again
     other = learn(sub, f, "dirl", cfg, seed=3, reuse=first.policies)
     assert e in calls and other.rollouts[e] is not first.rollouts[e]
+
+
+def test_recovery_starts_draw_from_failed_runs_before_their_exit() -> None:
+    from refine.learn.recovery import RecoveryStarts
+    from refine.learn.rollouts import EdgeRollouts
+
+    pool = np.zeros((3, 2))
+    sampler = RecoveryStarts(lambda rng, n: pool[rng.integers(0, 3, size=n)], 0.5, seed=1)
+    rng = np.random.default_rng(0)
+    assert (sampler(rng, 20) == 0.0).all()  # nothing failed yet: the pool alone
+    ok = np.full((6, 2), 9.0)
+    timed_out = np.array([[1.0, 1.0]] * 6)
+    left = np.array([[2.0, 2.0]] * 3 + [[-5.0, -5.0]] * 3)  # unsafe from step 3 on
+    ro = EdgeRollouts(
+        ("S", "T"),
+        (ok, timed_out, left),
+        np.array([True, False, False]),
+        np.array([False, False, True]),
+        np.array([5, -1, -1]),
+        np.array([-1, -1, 3]),
+        5,
+    )
+    sampler.add(ro)
+    assert sampler.states is not None and {tuple(s) for s in sampler.states} == {
+        (1.0, 1.0),
+        (2.0, 2.0),
+    }
+    drawn = sampler(rng, 400)
+    kinds = {tuple(s) for s in drawn}
+    assert kinds == {(0.0, 0.0), (1.0, 1.0), (2.0, 2.0)}
+    assert 120 < int((drawn[:, 0] == 0.0).sum()) < 280  # about half from the pool
+
+
+def test_a_trainer_with_recovery_starts_estimates_from_its_pool(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
+) -> None:
+    from refine.learn.jobs import EdgeJob
+    from refine.learn.task import EdgeTask
+    from refine.learn.trainer import EdgeTrainer, finish
+
+    g, f = nine
+    e = next(e for e in g.edges if e[0] == g.source)
+    pool = np.asarray(f.initial_states(np.random.default_rng(0), 8), np.float64)
+    job = EdgeJob(e, EdgeTask.from_graph(g, e, f.bounds), tiny_config(recover=0.5), 40, pool)
+    tr = EdgeTrainer(job, f)
+    tr.chunk(256)
+    assert tr.recovery is not None and tr.recovery.states is not None  # 40 steps: runs fail
+    done = finish(tr)
+    starts = {tuple(s) for s in done.rollouts.starts}
+    assert starts <= {tuple(s) for s in pool}  # the estimate starts from the pool alone
+    with pytest.raises(LearnError, match="recover must be in"):
+        tiny_config(recover=1.0)

@@ -181,6 +181,13 @@ def test_end_to_end_runs_take_the_chain_their_start_selects() -> None:
     left = int(sum(z[0, 0] < 4.0 for z in ro.trajectories))
     assert fails[("S", "A")] == (left, 0, 0) and fails[("S", "B")] == (24 - left, 0, 0)
     assert fails[("A", "T")][0] + fails[("B", "T")][0] == 24
+    assert ro.arrivals is not None
+    first = np.where(np.isnan(ro.arrivals[0]), ro.arrivals[1], ro.arrivals[0])  # S->A or S->B
+    assert np.array_equal(first, np.array([z[0] for z in ro.trajectories]))
+    i = ro.edges.index(("A", "T"))
+    got_on = ~np.isnan(ro.arrivals[i, :, 0])
+    assert got_on.sum() == fails[("A", "T")][0]
+    assert g.vertices["A"].contains(ro.arrivals[i][got_on]).all()
     # two steps per edge: every run times out on its first edge, and is charged to it there
     short = run_path(f, g, plan, pols, points, 24, seed=3, edge_horizon=2).failures_by_edge()
     assert short[("S", "A")] == (left, left, 0) and short[("S", "B")] == (24 - left, 24 - left, 0)

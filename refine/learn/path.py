@@ -34,6 +34,7 @@ class PathRollouts:
     segment: IntArray | None = None  # the index in ``edges`` each run ended on (len: done)
     timed_out: BoolArray | None = None
     entered: BoolArray | None = None  # (edge, run): the run was on the edge at some step
+    arrivals: FloatArray | None = None  # (edge, run, dim): the state it got on the edge (NaN)
 
     @property
     def n(self) -> int:
@@ -103,6 +104,7 @@ def run_path(
     )
     end = np.full(n, total, dtype=np.int64)
     entered = np.zeros((k, n), dtype=bool)
+    arrive = np.full((k, n, starts.shape[1]), np.nan)
     S = np.empty((total + 1, n, starts.shape[1]))
     with seeded(seed):  # the policies' action draws depend on this run alone
         venv = factory.make(
@@ -115,7 +117,9 @@ def run_path(
             for t in range(total + 1):
                 end[follow.observe(S[t])] = t
                 live = np.flatnonzero(follow.alive)
-                entered[follow.segment[live], live] = True
+                new = live[~entered[follow.segment[live], live]]
+                arrive[follow.segment[new], new] = S[t, new]
+                entered[follow.segment[new], new] = True
                 if not follow.alive.any() or t == total:
                     break
                 obs = factory.set_targets(venv, tps[np.minimum(follow.segment, k - 1)])
@@ -131,7 +135,7 @@ def run_path(
             venv.close()
     trajs = tuple(np.array(S[: int(end[j]) + 1, j]) for j in range(n))
     sat = np.array([satisfies(graph, z) for z in trajs], dtype=bool)
-    return _result(plan, trajs, sat, follow, tuple(edges), entered, edge_horizon)
+    return _result(plan, trajs, sat, follow, tuple(edges), (entered, arrive), edge_horizon)
 
 
 def _checked_plan(
@@ -156,13 +160,16 @@ def _result(
     sat: BoolArray,
     follow: PathFollower,
     edges: tuple[EdgeKey, ...],
-    entered: BoolArray,
+    on: tuple[BoolArray, FloatArray],
     edge_horizon: int,
 ) -> PathRollouts:
+    entered, arrive = on
     last = np.minimum(follow.segment, len(edges) - 1)
     unfinished = np.flatnonzero(~follow.completed)
-    entered[last[unfinished], unfinished] = True  # also the runs that failed on arriving
+    for j in unfinished[~entered[last[unfinished], unfinished]]:  # failed on arriving
+        entered[last[j], j] = True
+        arrive[last[j], j] = trajs[j][-1]
     timed = ~follow.completed & (follow.seg_steps >= edge_horizon)
     return PathRollouts(
-        plan.main_path, trajs, sat, follow.completed.copy(), edges, last, timed, entered
+        plan.main_path, trajs, sat, follow.completed.copy(), edges, last, timed, entered, arrive
     )

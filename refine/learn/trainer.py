@@ -28,6 +28,7 @@ from refine.learn.callbacks import (
 from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
 from refine.learn.policy import EdgePolicy, edge_tag
 from refine.learn.ppo import ObsScaler, ScaledVecEnv, make_ppo
+from refine.learn.recovery import RecoveryStarts
 from refine.learn.rollouts import EdgeRollouts
 from refine.learn.seeding import RngStreams
 from spectrl.graph import EdgeKey
@@ -50,6 +51,7 @@ class EdgeTrainer:
         self.eval_steps = 0
         #: this trainer's own global streams (PPO's seeding, action draws, minibatch shuffles)
         self.rng = RngStreams(self._seed())
+        self.recovery: RecoveryStarts | None = None
         with self.rng.active():
             self.policy = self._new_policy()
 
@@ -67,7 +69,10 @@ class EdgeTrainer:
     def _new_policy(self) -> EdgePolicy:
         job, ppo = self.job, self.job.config.ppo_config
         seed = self._seed()
-        starts = job.prefix if job.prefix is not None else job.sampler(self.factory)
+        starts: Any = job.prefix if job.prefix is not None else job.sampler(self.factory)
+        if job.prefix is None and job.config.recover > 0.0:
+            self.recovery = RecoveryStarts(starts, job.config.recover, job.seed("recover"))
+            starts = self.recovery
         # a replaying factory also takes a prefix as its starts (envs.edge)
         make: Callable[..., VecEnv] = self.factory.make
         venv = make(
@@ -119,6 +124,8 @@ class EdgeTrainer:
         self.policy.timesteps += done
         self.timesteps += done
         ro = self.evaluate(self.job.config.n_check, f"check{self.policy.timesteps}")
+        if self.recovery is not None:
+            self.recovery.add(ro)
         self.seconds += time.perf_counter() - t0
         check = Check(self.policy.timesteps, ro.p_hat, self.train_hits)
         self.checks.append(check)
