@@ -268,12 +268,18 @@ def main() -> None:
     ap.add_argument("--stochastic", action="store_true", help="evaluate with sampled actions")
     ap.add_argument("--stop-at", type=float, default=0.98, help="a hop's early stop")
     ap.add_argument("--confirm", type=int, default=0, help="rollouts confirming a hop's stop")
+    ap.add_argument("--sizes", default="", help="waypoint box sizes tried, e.g. 2,1")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/route_chain.json")
     a = ap.parse_args()
+    import refine.waypoints as wp
+
+    if a.sizes:  # the placement's box sizes (fractions of the cell-sized half-width)
+        wp.SIZES = tuple(float(x) for x in a.sizes.split(","))
     u, v = a.edge.split(",")
     rooms = [(int(r.split(",")[0]), int(r.split(",")[1])) for r in a.room.split(";")]
     row = {
         "label": a.label,
+        "sizes": list(wp.SIZES),
         **run((u, v), rooms, a.seed, a.timesteps, a.funnel, a.restarts, _options(a), None, a.ahead),
     }
     print(json.dumps(row), flush=True)

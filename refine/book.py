@@ -56,7 +56,13 @@ class LabelledLearner:
     ) -> LearnResult:
         name = label or self.label
         out = self._learner(name).learn(
-            graph, factory, reuse=reuse, on_edge=on_edge, executor=self.executor, switches=switches
+            graph,
+            factory,
+            reuse=reuse,
+            on_edge=on_edge,
+            executor=self.executor,
+            switches=switches,
+            salt=label or "",  # a refinement step's edges get their own seeds
         )
         self.labels.append(name)
         return out
@@ -72,7 +78,9 @@ class LabelledLearner:
     ) -> Job[LearnResult]:
         name = label or self.label
         self.labels.append(name)
-        job = self._learner(name).job(graph, factory, reuse=reuse, switches=switches)
+        job = self._learner(name).job(
+            graph, factory, reuse=reuse, switches=switches, salt=label or ""
+        )
         return dataclasses.replace(job, name=name)
 
     def _learner(self, label: str) -> Learner:

@@ -442,53 +442,26 @@ def test_a_reused_edge_from_the_same_starts_keeps_its_estimate(
     assert e in calls and other.rollouts[e] is not first.rollouts[e]
 
 
-def test_recovery_starts_draw_from_failed_runs_before_their_exit() -> None:
-    from refine.learn.recovery import RecoveryStarts
-    from refine.learn.rollouts import EdgeRollouts
-
-    pool = np.zeros((3, 2))
-    sampler = RecoveryStarts(lambda rng, n: pool[rng.integers(0, 3, size=n)], 0.5, seed=1)
-    rng = np.random.default_rng(0)
-    assert (sampler(rng, 20) == 0.0).all()  # nothing failed yet: the pool alone
-    ok = np.full((6, 2), 9.0)
-    timed_out = np.array([[1.0, 1.0]] * 6)
-    left = np.array([[2.0, 2.0]] * 3 + [[-5.0, -5.0]] * 3)  # unsafe from step 3 on
-    ro = EdgeRollouts(
-        ("S", "T"),
-        (ok, timed_out, left),
-        np.array([True, False, False]),
-        np.array([False, False, True]),
-        np.array([5, -1, -1]),
-        np.array([-1, -1, 3]),
-        5,
-    )
-    sampler.add(ro)
-    assert sampler.states is not None and {tuple(s) for s in sampler.states} == {
-        (1.0, 1.0),
-        (2.0, 2.0),
-    }
-    drawn = sampler(rng, 400)
-    kinds = {tuple(s) for s in drawn}
-    assert kinds == {(0.0, 0.0), (1.0, 1.0), (2.0, 2.0)}
-    assert 120 < int((drawn[:, 0] == 0.0).sum()) < 280  # about half from the pool
-
-
-def test_a_trainer_with_recovery_starts_estimates_from_its_pool(
+def test_a_salted_learn_call_trains_from_other_seeds(
     nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
 ) -> None:
+    """A refinement step that retrains an edge gives it a new attempt: the same edge, starts
+    and budget with the step's salt is trained from other seeds, while the estimate's draws
+    stay those of the run's seed."""
     from refine.learn.jobs import EdgeJob
     from refine.learn.task import EdgeTask
-    from refine.learn.trainer import EdgeTrainer, finish
+    from refine.learn.trainer import EdgeTrainer
 
     g, f = nine
     e = next(e for e in g.edges if e[0] == g.source)
-    pool = np.asarray(f.initial_states(np.random.default_rng(0), 8), np.float64)
-    job = EdgeJob(e, EdgeTask.from_graph(g, e, f.bounds), tiny_config(recover=0.5), 40, pool)
-    tr = EdgeTrainer(job, f)
-    tr.chunk(256)
-    assert tr.recovery is not None and tr.recovery.states is not None  # 40 steps: runs fail
-    done = finish(tr)
-    starts = {tuple(s) for s in done.rollouts.starts}
-    assert starts <= {tuple(s) for s in pool}  # the estimate starts from the pool alone
-    with pytest.raises(LearnError, match="recover must be in"):
-        tiny_config(recover=1.0)
+    task = EdgeTask.from_graph(g, e, f.bounds)
+
+    def weights(salt: str) -> torch.Tensor:
+        tr = EdgeTrainer(EdgeJob(e, task, tiny_config(salt=salt), 40), f)
+        return torch.cat([p.detach().flatten() for p in tr.policy.model.policy.parameters()])
+
+    assert torch.equal(weights(""), weights(""))
+    assert not torch.equal(weights(""), weights("step1.1-seq_refine"))
+    job = EdgeJob(e, task, tiny_config(), 40)
+    salted = EdgeJob(e, task, tiny_config(salt="step1.1-seq_refine"), 40)
+    assert job.estimate_key() == salted.estimate_key()

@@ -39,6 +39,7 @@ class Learner(ABC):
         label: str | None = None,
         executor: Executor | None = None,
         switches: Sequence[Switch] = (),
+        salt: str = "",
     ) -> LearnResult:
         """Learn edge policies for ``graph``. ``reuse``: already trained policies for some
         edges, which are re-evaluated from the new start distributions but not trained.
@@ -46,8 +47,12 @@ class Learner(ABC):
         ``label`` names the call: its TensorBoard logs go to ``log_dir/label``. ``executor``
         trains the edges that are independent of each other at once (DiRL: a vertex's
         out-edges), with the same results. ``switches``: chains that each serve a share of a
-        vertex's runs (:mod:`refine.learn.plan`; those no longer in ``graph`` are ignored)."""
+        vertex's runs (:mod:`refine.learn.plan`; those no longer in ``graph`` are ignored).
+        ``salt``: new training seeds for this call (a refinement step that retrains an edge
+        gives it a fresh attempt, not the same seeds that trained it before)."""
         cfg = self.config if seed is None else self.config.replace(seed=seed)
+        if salt:
+            cfg = cfg.replace(salt=salt)
         if label and cfg.log_dir is not None:
             cfg = cfg.replace(log_dir=f"{cfg.log_dir}/{label}")
         for e in reuse or {}:
@@ -69,6 +74,7 @@ class Learner(ABC):
         reuse: Mapping[EdgeKey, EdgePolicy] | None = None,
         label: str | None = None,
         switches: Sequence[Switch] = (),
+        salt: str = "",
     ) -> Job[LearnResult]:
         """This learn call as a job for :mod:`refine.parallel` (a worker process or a Ray
         task), with no progress bar: workers share one terminal. It gives what :meth:`learn`
@@ -79,7 +85,7 @@ class Learner(ABC):
             label or f"{self.name} on {len(graph.edges)} edges",
             learn_in_job,
             (quiet, graph, Shared(factory)),
-            {"reuse": dict(reuse or {}), "label": label, "switches": tuple(switches)},
+            {"reuse": dict(reuse or {}), "label": label, "switches": tuple(switches), "salt": salt},
         )
 
     @abstractmethod
@@ -94,6 +100,7 @@ def learn_in_job(
     reuse: Mapping[EdgeKey, EdgePolicy],
     label: str | None,
     switches: Sequence[Switch] = (),
+    salt: str = "",
 ) -> LearnResult:
     """What a :meth:`Learner.job` runs, wherever it runs."""
-    return learner.learn(graph, factory, reuse=reuse, label=label, switches=switches)
+    return learner.learn(graph, factory, reuse=reuse, label=label, switches=switches, salt=salt)

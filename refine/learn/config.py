@@ -43,10 +43,10 @@ class LearnConfig:
     * ``deterministic``: evaluate with the policies' deterministic actions.
     * ``unstick``: in checks, estimates and end-to-end runs, random actions for a run whose
       state has stopped changing (:class:`~refine.learn.unstick.Unstick`; ``None``: never).
-    * ``recover``: the share of training episodes that start from states of the edge's failed
-      check runs instead of its pool (:mod:`refine.learn.recovery`; 0: none).
     * reward shaping: ``reach_bonus``, ``unsafe_penalty``, ``progress_scale`` (see
       :mod:`refine.learn.task`).
+    * ``salt``: mixed into the training seeds only (a refinement step's own attempt at an
+      edge); the estimates' draws depend on ``seed`` alone.
     * ``progress``: a tqdm bar; ``log_dir``: TensorBoard scalars (per-edge success).
     """
 
@@ -65,12 +65,12 @@ class LearnConfig:
     edge_horizon: int | None = None
     deterministic: bool = True
     unstick: Unstick | None = None
-    recover: float = 0.0
     reach_bonus: float = 10.0
     unsafe_penalty: float = -10.0
     progress_scale: float = 1.0
     shaping: str = "region"
     seed: int = 0
+    salt: str = ""
     progress: bool = False
     log_dir: str | None = None
 
@@ -91,8 +91,6 @@ class LearnConfig:
             v = getattr(self, key)
             if not isinstance(v, int) or v < 0:
                 raise LearnError(f"LearnConfig.{key} must be an integer >= 0, got {v!r}")
-        if not 0.0 <= self.recover < 1.0:
-            raise LearnError(f"LearnConfig.recover must be in [0, 1), got {self.recover}")
         if self.patience is not None and self.patience < 1:
             raise LearnError(f"LearnConfig.patience must be >= 1, got {self.patience}")
         get_config(self.ppo)

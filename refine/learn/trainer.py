@@ -28,7 +28,6 @@ from refine.learn.callbacks import (
 from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
 from refine.learn.policy import EdgePolicy, edge_tag
 from refine.learn.ppo import ObsScaler, ScaledVecEnv, make_ppo
-from refine.learn.recovery import RecoveryStarts
 from refine.learn.rollouts import EdgeRollouts
 from refine.learn.seeding import RngStreams
 from spectrl.graph import EdgeKey
@@ -51,7 +50,6 @@ class EdgeTrainer:
         self.eval_steps = 0
         #: this trainer's own global streams (PPO's seeding, action draws, minibatch shuffles)
         self.rng = RngStreams(self._seed())
-        self.recovery: RecoveryStarts | None = None
         with self.rng.active():
             self.policy = self._new_policy()
 
@@ -69,10 +67,7 @@ class EdgeTrainer:
     def _new_policy(self) -> EdgePolicy:
         job, ppo = self.job, self.job.config.ppo_config
         seed = self._seed()
-        starts: Any = job.prefix if job.prefix is not None else job.sampler(self.factory)
-        if job.prefix is None and job.config.recover > 0.0:
-            self.recovery = RecoveryStarts(starts, job.config.recover, job.seed("recover"))
-            starts = self.recovery
+        starts = job.prefix if job.prefix is not None else job.sampler(self.factory)
         # a replaying factory also takes a prefix as its starts (envs.edge)
         make: Callable[..., VecEnv] = self.factory.make
         venv = make(
@@ -91,7 +86,8 @@ class EdgeTrainer:
         )
 
     def _seed(self) -> int:
-        return self.job.seed("train" if self.attempt == 0 else f"train{self.attempt}")
+        salt = self.job.config.salt
+        return self.job.seed(f"train{salt}" if self.attempt == 0 else f"train{self.attempt}{salt}")
 
     @property
     def best(self) -> float:
@@ -124,8 +120,6 @@ class EdgeTrainer:
         self.policy.timesteps += done
         self.timesteps += done
         ro = self.evaluate(self.job.config.n_check, f"check{self.policy.timesteps}")
-        if self.recovery is not None:
-            self.recovery.add(ro)
         self.seconds += time.perf_counter() - t0
         check = Check(self.policy.timesteps, ro.p_hat, self.train_hits)
         self.checks.append(check)
