@@ -31,8 +31,10 @@ UNSEEN = 10_000.0
 #: lines have none costs ``TIGHT`` hops more (runs that graze a door's corner fail)
 CLEAR = 3.0
 TIGHT = 25.0
-#: waypoint boxes tried, as fractions of the configured half-width (the first is preferred)
-SIZES = (1.0, 0.5)
+#: waypoint boxes tried, as fractions of the configured half-width (the first is preferred);
+#: a hop's failures are mostly near misses of its box, so the boxes are as large as sight
+#: allows (1 and 0.5 before: docs/DESIGN.md §7c)
+SIZES = (2.0, 1.0)
 
 
 def _offsets(dim: int) -> list[tuple[int, ...]]:
