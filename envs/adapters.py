@@ -76,6 +76,8 @@ class RoomsEdgeEnvFactory(FactoryBase):
         seed: int | None,
         max_episode_steps: int,
     ) -> VecEnv:
+        if callable(starts) and starts == self.initial_states:
+            starts = self.initial  # a RegionSampler draws a batch of resets in one call
         return RoomsVecEnv(
             self.layout,
             num_envs,

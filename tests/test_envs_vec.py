@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecEnv
@@ -9,6 +11,9 @@ from stable_baselines3.common.vec_env import VecEnv
 import envs
 from envs.errors import EnvError
 from envs.rooms import BoxReachTask, RoomsEnv, RoomsVecEnv, box_sampler, choice_sampler
+from envs.rooms.dynamics import is_free
+from envs.rooms.sampling import RegionSampler
+from spectrl.regions import Region
 
 
 def test_single_and_batched_agree_step_by_step() -> None:
@@ -108,3 +113,34 @@ def test_sb3_ppo_smoke() -> None:
     assert any(not torch.equal(before[k], after[k]) for k in after)  # the updates trained
     act, _ = model.predict(vec.reset(), deterministic=True)
     assert act.shape == (8, 2) and vec.action_space.contains(np.clip(act, -1, 1)[0])
+
+
+@pytest.mark.parametrize(
+    "boxes",
+    [
+        [((3, 3), (5, 5))],  # one box inside a room: no rejection
+        [((6, 2), (12, 6)), ((2, 8), (6, 9))],  # boxes across walls: rejection
+    ],
+)
+def test_batched_resets_draw_what_single_envs_draw(boxes: list[Any]) -> None:
+    """A batch of resets is drawn in one call (``RegionSampler.draw_each``) and still equals,
+    env for env, the single env's draws from its own generator."""
+    sc = envs.get_scenario("dirl9")
+    sampler = RegionSampler(sc.layout, Region.boxes(boxes))
+    n, seed = 40, 3
+    vec = RoomsVecEnv(sc.layout, n, start=sampler, max_episode_steps=1)
+    vec.seed(seed)
+    vec.reset()
+    singles = [RoomsEnv(sc.layout, start=sampler, max_episode_steps=1) for _ in range(n)]
+    want = [e.reset(seed=seed + k) and e.unwrapped.state for k, e in enumerate(singles)]
+    np.testing.assert_array_equal(vec.states, np.stack(want))
+    acts = np.zeros((n, 2), np.float32)
+    vec.step(acts)  # every episode is truncated: all envs reset together
+    for e in singles:
+        e.step(acts[0])
+        e.reset()
+    np.testing.assert_array_equal(vec.states, np.stack([e.unwrapped.state for e in singles]))
+    assert bool(np.all(is_free(sc.layout, vec.states)))
+    rngs = [np.random.default_rng(k) for k in range(n)]
+    alone = np.concatenate([sampler(np.random.default_rng(k), 1) for k in range(n)])
+    np.testing.assert_array_equal(sampler.draw_each(rngs), alone)

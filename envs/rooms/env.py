@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -56,6 +57,46 @@ def draw_point(
         return as_point(name, out[0])
     arr = np.asarray(src)
     return as_point(name, arr if arr.ndim == 1 else arr[index])
+
+
+def draw_points(
+    name: str,
+    src: PointSource,
+    rngs: Sequence[np.random.Generator],
+    index: Sequence[int],
+    default: tuple[float, float],
+) -> FloatArray:
+    """The points for envs ``index`` (env ``index[i]`` drawing with ``rngs[i]``): row ``i`` is
+    ``draw_point(name, src, rngs[i], index[i], default)``, but a sampler with a ``draw_each``
+    method draws them all in one call."""
+    if src is None:
+        return np.tile(np.asarray(default, dtype=np.float64), (len(index), 1))
+    if callable(src):
+        each = getattr(src, "draw_each", None)
+        if each is None:
+            return np.stack([draw_point(name, src, r, 0, default) for r in rngs])
+        out = np.asarray(each(rngs), dtype=np.float64)
+        if out.shape != (len(index), 2) or not np.all(np.isfinite(out)):
+            raise EnvError(f"{name} sampler's draw_each must return finite ({len(index)}, 2)")
+        return out
+    arr = np.asarray(src, dtype=np.float64)
+    return np.tile(arr, (len(index), 1)) if arr.ndim == 1 else arr[list(index)]
+
+
+def check_targets(layout: RoomsLayout, targets: FloatArray) -> None:
+    """:func:`check_target` for each row of ``targets``."""
+    (x0, y0), (x1, y1) = layout.extent
+    x, y = targets[:, 0], targets[:, 1]
+    bad = np.flatnonzero(~((x0 <= x) & (x <= x1) & (y0 <= y) & (y <= y1)))
+    if len(bad):
+        check_target(layout, targets[bad[0]])
+
+
+def check_all_free(layout: RoomsLayout, states: FloatArray, what: str) -> None:
+    """:func:`check_free` for each row of ``states``, in one wall test."""
+    bad = np.flatnonzero(~is_free(layout, states))
+    if len(bad):
+        check_free(layout, states[bad[0]], what)
 
 
 def check_target(layout: RoomsLayout, target: FloatArray) -> None:

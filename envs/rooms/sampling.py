@@ -8,12 +8,15 @@ its bounding box. The sampler is a plain object, so factories holding it can be 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import NDArray
 
 from envs.errors import LayoutError
 from envs.rooms.dynamics import is_free
 from envs.rooms.layout import RoomsLayout
-from envs.types import Box, FloatArray
+from envs.types import BoolArray, Box, FloatArray
 from spectrl.regions import Region
 
 
@@ -58,16 +61,23 @@ class RegionSampler:
         if not np.all(np.isfinite(area)) or not np.all(area > 0):
             raise LayoutError("a start region must have positive, finite area")
         self.weights = area / area.sum()
+        # Generator.choice(p=weights) draws searchsorted(cdf, random()); done by hand it is the
+        # same draw without choice's checks of p, which cost most of a reset
+        cdf = np.cumsum(self.weights)
+        self._cdf = cdf / cdf[-1]
         # a single box inside one room's interior: plain uniform sampling, no rejection
         r0 = layout.room_of((float(self.lo[0][0]), float(self.lo[0][1])))
         r1 = layout.room_of((float(self.hi[0][0]), float(self.hi[0][1])))
         self.single = self.exact_boxes and len(boxes) == 1 and r0 is not None and r0 == r1
 
-    def _keep(self, pts: FloatArray) -> FloatArray:
+    def _ok(self, pts: FloatArray) -> BoolArray:
         ok = is_free(self.layout, pts)
         if not self.exact_boxes:
             ok &= self.region.contains(pts)
-        out: FloatArray = pts[ok]
+        return ok
+
+    def _keep(self, pts: FloatArray) -> FloatArray:
+        out: FloatArray = pts[self._ok(pts)]
         return out
 
     def __call__(self, rng: np.random.Generator, n: int) -> FloatArray:
@@ -76,9 +86,38 @@ class RegionSampler:
             return one
         out = np.empty((0, 2))
         for _ in range(self.max_rounds):
-            k = rng.choice(len(self.lo), size=n, p=self.weights)
+            k = self._boxes(rng, n)
             pts = self.lo[k] + rng.random((n, 2)) * (self.hi[k] - self.lo[k])
             out = np.concatenate([out, self._keep(pts)])
             if len(out) >= n:
                 return out[:n]
         raise LayoutError("the start region has (almost) no free space")
+
+    def draw_each(self, rngs: Sequence[np.random.Generator]) -> FloatArray:
+        """``[self(rng, 1)[0] for rng in rngs]``, the same draws, but each round's candidates
+        are tested against the walls together (a batched env resets many envs at once)."""
+        out = np.empty((len(rngs), 2))
+        pending = list(range(len(rngs)))
+        for _ in range(1 if self.single else self.max_rounds):
+            if not pending:
+                break
+            pts = np.concatenate([self._candidate(rngs[i]) for i in pending])
+            ok = np.ones(len(pending), bool) if self.single else self._ok(pts)
+            out[[i for i, o in zip(pending, ok, strict=True) if o]] = pts[ok]
+            pending = [i for i, o in zip(pending, ok, strict=True) if not o]
+        if pending:
+            raise LayoutError("the start region has (almost) no free space")
+        return out
+
+    def _boxes(self, rng: np.random.Generator, n: int) -> NDArray[np.int64]:
+        """``rng.choice(len(boxes), size=n, p=weights)``, draw for draw."""
+        return np.asarray(self._cdf.searchsorted(rng.random(n), side="right"), np.int64)
+
+    def _candidate(self, rng: np.random.Generator) -> FloatArray:
+        """One candidate point, drawn as ``__call__`` draws it for ``n = 1``."""
+        if self.single:
+            one: FloatArray = self.lo[0] + rng.random((1, 2)) * (self.hi[0] - self.lo[0])
+            return one
+        k = self._boxes(rng, 1)
+        pts: FloatArray = self.lo[k] + rng.random((1, 2)) * (self.hi[k] - self.lo[k])
+        return pts

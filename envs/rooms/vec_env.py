@@ -20,10 +20,12 @@ from envs.rooms.env import (
     PointSource,
     action_space,
     as_point,
+    check_all_free,
     check_free,
     check_point_source,
     check_target,
-    draw_point,
+    check_targets,
+    draw_points,
     observation_space,
 )
 from envs.rooms.layout import RoomsLayout
@@ -98,32 +100,39 @@ class RoomsVecEnv(EdgeVecEnv):
     def _start(
         self, idx: list[int], seeds: list[int | None], options: list[dict[str, Any]]
     ) -> list[dict[str, Any]]:
-        out = []
+        # All envs that reset at once are drawn and checked together: an edge whose episodes
+        # last a few steps resets most envs every few steps, and one env at a time the resets
+        # took two thirds of its training time. Each env still draws from its own generator,
+        # start before target, so the draws equal the single env's.
         for k, seed, opts in zip(idx, seeds, options, strict=True):
+            unknown = set(opts) - {"state", "target"}
+            if unknown:
+                raise EnvError(f"unknown reset options {sorted(unknown)}")
             if seed is not None:
                 self._rngs[k] = seeding.np_random(seed)[0]
-            self._reset_one(k, opts)
-            out.append({"state": self.states[k].copy()})
-        return out
+        states = self._draw("start", self.start_source, idx, options, "state")
+        check_all_free(self.layout, states, "start state")
+        targets = self._draw("target", self.target_source, idx, options, "target")
+        check_targets(self.layout, targets)
+        self.states[idx] = states
+        self.targets[idx] = targets
+        self.steps[idx] = 0
+        return [{"state": s} for s in states.copy()]
 
-    def _reset_one(self, k: int, options: dict[str, Any]) -> None:
-        unknown = set(options) - {"state", "target"}
-        if unknown:
-            raise EnvError(f"unknown reset options {sorted(unknown)}")
-        rng = self._rngs[k]
-        if "state" in options:
-            state = as_point("options['state']", options["state"])
-        else:
-            state = draw_point("start", self.start_source, rng, k, self.layout.start_point)
-        check_free(self.layout, state, "start state")
-        if "target" in options:
-            target = as_point("options['target']", options["target"])
-        else:
-            target = draw_point("target", self.target_source, rng, k, self.layout.target_point)
-        check_target(self.layout, target)
-        self.states[k] = state
-        self.targets[k] = target
-        self.steps[k] = 0
+    def _draw(
+        self, name: str, src: PointSource, idx: list[int], options: list[dict[str, Any]], key: str
+    ) -> FloatArray:
+        """Env ``idx[i]``'s point: ``options[i][key]`` if given, else drawn from ``src``."""
+        given = [i for i, o in enumerate(options) if key in o]
+        drawn = [i for i, o in enumerate(options) if key not in o]
+        default = self.layout.start_point if key == "state" else self.layout.target_point
+        out = np.empty((len(idx), 2), dtype=np.float64)
+        rngs = [self._rngs[idx[i]] for i in drawn]
+        if drawn:
+            out[drawn] = draw_points(name, src, rngs, [idx[i] for i in drawn], default)
+        for i in given:
+            out[i] = as_point(f"options[{key!r}]", options[i][key])
+        return out
 
     def _prepare(self, actions: np.ndarray) -> NDArray[np.float64]:
         act = np.asarray(actions, dtype=np.float64)
