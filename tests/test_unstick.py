@@ -50,6 +50,24 @@ def test_a_run_that_moves_again_is_left_alone_and_the_seed_fixes_the_draws() -> 
     assert hit.tolist() == [False, False, False, True, True, False, False, True, True, False]
 
 
+@pytest.mark.parametrize(
+    "space",
+    [BOX, spaces.Box(np.array([-1.0, 0.0, 2.0]), np.array([1.0, 0.5, 3.0]), dtype=np.float64)],
+)
+def test_many_stalled_runs_draw_what_one_by_one_sampling_draws(space: spaces.Box) -> None:
+    """All runs that stall at once get their random actions in one call, equal to that many
+    ``space.sample()`` calls on the space seeded alike."""
+    n = 30
+    ctl = Unstick(1, 1).controller(n, space, seed=9)
+    ref = Unstick(1, 1).controller(n, space, seed=9).space
+    zero = np.zeros((n, space.shape[0]), np.float32)
+    ctl(np.zeros((n, 2)), zero)
+    got = ctl(np.zeros((n, 2)), zero)  # every run has now stalled for one step
+    want = np.stack([ref.sample() for _ in range(n)])
+    np.testing.assert_array_equal(got, want.astype(got.dtype))
+    assert bool(space.contains(got[0].astype(space.dtype)))
+
+
 def test_the_rule_refuses_zero_and_the_run_option_maps_to_it() -> None:
     with pytest.raises(LearnError, match="after >= 1 and steps >= 1"):
         Unstick(0, 4)

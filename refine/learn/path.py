@@ -128,7 +128,7 @@ def run_path(
                     m = follow.on(i)
                     if m.any():
                         act[m] = policies[e].act(obs[m], deterministic)
-                venv.step(act if free is None else free(S[t], act))
+                venv.step(act if free is None else free(S[t], act, follow.alive))
                 S[t + 1] = factory.states(venv)
                 follow.tick()
         finally:

@@ -194,14 +194,23 @@ def run_edge(
             done = target.contains(S[0]) | ~safe.contains(S[0])
             last = horizon
             free = unsticker(unstick, n, venv.action_space, seed)
+            act = np.zeros((n, *np.shape(venv.action_space.sample())), dtype=np.float32)
             for t in range(1, horizon + 1):
-                act = policy.act(obs, deterministic)
+                # only the runs still going act: the last few stragglers of a batch used to
+                # cost a forward pass over every run
+                live = ~done
+                if not live.any():  # every run ended at its start
+                    last = 0
+                    break
+                act[done] = 0.0
+                act[live] = policy.act(obs[live], deterministic)
                 if free is not None:
-                    act = free(S[t - 1], act)
+                    act = free(S[t - 1], act, live)
                 out = venv.step(act)
                 obs = np.asarray(out[0], dtype=np.float32)
                 S[t] = factory.states(venv)
-                done |= target.contains(S[t]) | ~safe.contains(S[t])
+                go = np.flatnonzero(live)
+                done[go] = target.contains(S[t, go]) | ~safe.contains(S[t, go])
                 if done.all():
                     last = t
                     break

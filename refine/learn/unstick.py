@@ -15,10 +15,11 @@ import copy
 from dataclasses import dataclass
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from envs.types import FloatArray
+from envs.types import BoolArray, FloatArray
 from spectrl.errors import LearnError
 
 
@@ -53,18 +54,24 @@ class Unsticker:
         self.left = np.zeros(n, dtype=np.int64)
         self.random: NDArray[Any] | None = None
 
-    def __call__(self, state: FloatArray, act: NDArray[Any]) -> NDArray[Any]:
-        """The actions to take in ``state`` (one row per run), given the policy's ``act``."""
+    def __call__(
+        self, state: FloatArray, act: NDArray[Any], live: BoolArray | None = None
+    ) -> NDArray[Any]:
+        """The actions to take in ``state`` (one row per run), given the policy's ``act``;
+        runs outside ``live`` (finished ones: their later states are not looked at) never
+        count as stalled."""
         s = np.asarray(state)
         if self.prev is not None:
             moved = (s != self.prev).any(axis=1)
             self.still = np.where(moved, 0, self.still + 1)
+        if live is not None:
+            self.still[~live] = 0
         self.prev = s.copy()
         if self.random is None:
             self.random = np.zeros_like(act)
         new = (self.left == 0) & (self.still >= self.rule.after)
-        for j in np.flatnonzero(new):
-            self.random[j] = self.space.sample()
+        if new.any():
+            self.random[new] = self._draws(int(np.count_nonzero(new)))
         self.left[new] = self.rule.steps
         self.still[new] = 0
         on = self.left > 0
@@ -74,6 +81,16 @@ class Unsticker:
         out[on] = self.random[on]
         self.left[on] -= 1
         return out
+
+    def _draws(self, k: int) -> NDArray[Any]:
+        """``k`` draws of ``space.sample()``, in one call for a bounded float box (sampled one
+        by one they took a third of an evaluation)."""
+        sp = self.space
+        if isinstance(sp, gym.spaces.Box) and sp.is_bounded() and sp.dtype.kind == "f":
+            # Box.sample of a bounded float box is uniform(low, high) of its shape, cast
+            out: NDArray[Any] = sp.np_random.uniform(sp.low, sp.high, size=(k, *sp.shape))
+            return out.astype(sp.dtype)
+        return np.stack([sp.sample() for _ in range(k)])
 
 
 def unsticker(rule: Unstick | None, n: int, action_space: Any, seed: int) -> Unsticker | None:
