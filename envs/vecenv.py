@@ -54,7 +54,14 @@ class EdgeVecEnv(VecEnv):
         self.steps = np.zeros(int(num_envs), dtype=np.int64)
         self.render_mode = None
         self._actions: NDArray[Any] | None = None
+        #: envs the caller is done with (see :meth:`hold`)
+        self.held: BoolArray | None = None
         super().__init__(int(num_envs), observation_space, action_space)
+
+    def hold(self, mask: BoolArray) -> None:
+        """The envs the caller no longer looks at (a rollout's finished runs): :meth:`_move`
+        may leave their states as they are. Cleared by :meth:`reset`."""
+        self.held = np.asarray(mask, dtype=bool).copy()
 
     # -- what a subclass provides -------------------------------------------------------------
     @abstractmethod
@@ -80,6 +87,7 @@ class EdgeVecEnv(VecEnv):
 
     # -- VecEnv -------------------------------------------------------------------------------
     def reset(self) -> ObsArray:
+        self.held = None
         idx = list(range(self.num_envs))
         options = [dict(o or {}) for o in self._options]
         for k, info in zip(idx, self._start(idx, list(self._seeds), options), strict=True):

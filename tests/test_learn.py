@@ -25,6 +25,7 @@ from refine.learn import (
     learn,
     load_policies,
     make_rollouts,
+    run_edge,
     target_point,
     wilson_interval,
 )
@@ -465,3 +466,33 @@ def test_a_salted_learn_call_trains_from_other_seeds(
     job = EdgeJob(e, task, tiny_config(), 40)
     salted = EdgeJob(e, task, tiny_config(salt="step1.1-seq_refine"), 40)
     assert job.estimate_key() == salted.estimate_key()
+
+
+class _Wander:
+    """Random actions from its own generator (the same for the same batch of observations)."""
+
+    def __init__(self) -> None:
+        self.rng = np.random.default_rng(4)
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        return self.rng.uniform(-1, 1, (len(obs), 2)).astype(np.float32)
+
+
+def test_run_edge_ends_each_run_where_its_whole_trajectory_says() -> None:
+    """Runs stop being stepped once they end; their outcomes are still those that
+    :func:`make_rollouts` finds in the whole array (ended runs stay where they ended)."""
+    f = envs.edge_env_factory("dirl9")
+    starts = np.random.default_rng(0).uniform(3.0, 5.0, (60, 2))
+    target = Region.box([5.0, 3.0], [6.0, 5.0])
+    safe = Region.box([0.0, 0.0], [28.0, 28.0]).difference(Region.box([2.0, 2.0], [3.2, 6.0]))
+    ro = run_edge(f, _Wander(), ("u", "v"), target, safe, np.array([5.5, 4.0]), starts, 25, 3)
+    last = max(len(z) for z in ro.trajectories)
+    padded = np.stack(
+        [np.concatenate([z, np.repeat(z[-1:], last - len(z), 0)]) for z in ro.trajectories], 1
+    )
+    whole = make_rollouts(("u", "v"), padded, target, safe, 25)
+    timed_out = ~ro.success & ~ro.left_safe
+    assert ro.success.any() and ro.left_safe.any() and timed_out.any()
+    for name in ("success", "left_safe", "reach_index", "exit_index"):
+        np.testing.assert_array_equal(getattr(ro, name), getattr(whole, name))
+    assert all(len(z) == 26 for z, t in zip(ro.trajectories, timed_out, strict=True) if t)

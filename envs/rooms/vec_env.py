@@ -139,7 +139,13 @@ class RoomsVecEnv(EdgeVecEnv):
         return act if act.shape == (self.num_envs, 2) else act.reshape(self.num_envs, 2)
 
     def _move(self, actions: NDArray[Any]) -> Moved:
-        nxt, _blocked = step_states_blocked(self.layout, self.states, actions)
+        go = None if self.held is None else np.flatnonzero(~self.held)
+        if go is None:
+            nxt, _blocked = step_states_blocked(self.layout, self.states, actions)
+        else:  # the walls are most of a step: held envs are not moved
+            nxt = self.states.copy()
+            if len(go):
+                nxt[go] = step_states_blocked(self.layout, self.states[go], actions[go])[0]
         no: BoolArray = np.zeros(self.num_envs, dtype=bool)
         return nxt, no, no, [{} for _ in range(self.num_envs)]
 

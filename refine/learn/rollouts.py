@@ -191,29 +191,63 @@ def run_edge(
             obs = np.asarray(venv.reset(), dtype=np.float32)
             S = np.empty((horizon + 1, n, starts.shape[1]))
             S[0] = factory.states(venv)
-            done = target.contains(S[0]) | ~safe.contains(S[0])
+            ends = _Ends(n, target, safe)
+            ends.observe(0, S[0])
             last = horizon
             free = unsticker(unstick, n, venv.action_space, seed)
             act = np.zeros((n, *np.shape(venv.action_space.sample())), dtype=np.float32)
+            hold = getattr(venv, "hold", None)
             for t in range(1, horizon + 1):
-                # only the runs still going act: the last few stragglers of a batch used to
-                # cost a forward pass over every run
-                live = ~done
+                # only the runs still going act and move: the last few stragglers of a batch
+                # used to cost a policy pass and a wall test over every run
+                live = ~ends.done
                 if not live.any():  # every run ended at its start
                     last = 0
                     break
-                act[done] = 0.0
+                if hold is not None:
+                    hold(ends.done)
+                act[ends.done] = 0.0
                 act[live] = policy.act(obs[live], deterministic)
                 if free is not None:
                     act = free(S[t - 1], act, live)
                 out = venv.step(act)
                 obs = np.asarray(out[0], dtype=np.float32)
                 S[t] = factory.states(venv)
-                go = np.flatnonzero(live)
-                done[go] = target.contains(S[t, go]) | ~safe.contains(S[t, go])
-                if done.all():
+                ends.observe(t, S[t])
+                if ends.done.all():
                     last = t
                     break
         finally:
             venv.close()
-    return make_rollouts(edge, S[: last + 1], target, safe, horizon)
+    return ends.rollouts(edge, S, last, horizon)
+
+
+class _Ends:
+    """Each run's outcome as the rollout goes: its first state in the target (a success) or
+    out of the safe set (it left), whichever comes first -- what :func:`outcomes` finds in the
+    whole array, without testing the states after a run has ended."""
+
+    def __init__(self, n: int, target: Region, safe: Region) -> None:
+        self.target, self.safe = target, safe
+        self.done = np.zeros(n, dtype=bool)
+        self.success = np.zeros(n, dtype=bool)
+        self.left = np.zeros(n, dtype=bool)
+        self.end = np.zeros(n, dtype=np.int64)
+
+    def observe(self, t: int, states: FloatArray) -> None:
+        go = np.flatnonzero(~self.done)
+        inside = self.target.contains(states[go])
+        out = ~self.safe.contains(states[go])
+        hit = inside | out
+        k = go[hit]
+        self.success[k] = inside[hit]
+        self.left[k] = ~inside[hit]
+        self.end[k] = t
+        self.done[k] = True
+
+    def rollouts(self, edge: EdgeKey, S: FloatArray, last: int, horizon: int) -> EdgeRollouts:
+        end = np.where(self.done, self.end, last)
+        trajs = tuple(np.array(S[: int(end[k]) + 1, k, :]) for k in range(len(end)))
+        reach = np.where(self.success, self.end, -1).astype(np.int64)
+        exit_ = np.where(self.left, self.end, -1).astype(np.int64)
+        return EdgeRollouts(edge, trajs, self.success, self.left, reach, exit_, int(horizon))
