@@ -496,3 +496,21 @@ def test_run_edge_ends_each_run_where_its_whole_trajectory_says() -> None:
     for name in ("success", "left_safe", "reach_index", "exit_index"):
         np.testing.assert_array_equal(getattr(ro, name), getattr(whole, name))
     assert all(len(z) == 26 for z, t in zip(ro.trajectories, timed_out, strict=True) if t)
+
+
+@pytest.mark.parametrize("deterministic", [True, False])
+def test_edge_policy_acts_as_sb3_predicts(deterministic: bool) -> None:
+    """``EdgePolicy.act`` skips ``predict``'s per-call overhead; its actions (sampled ones
+    from the same torch seed) and clipping are SB3's."""
+    graph = spec_for("dirl9:spec3").compile()
+    s = Session("t", graph, envs.edge_env_factory("dirl9"), LearnConfig(seed=1))
+    s.set_starts(graph.source, None)
+    pol = s.trainer(("START", "R02")).policy
+    obs = np.random.default_rng(0).uniform(-30, 30, (64, 4)).astype(np.float32)
+    x = obs if pol.scaler is None else pol.scaler(obs)
+    torch.manual_seed(3)
+    want, _ = pol.model.predict(x, deterministic=deterministic)
+    torch.manual_seed(3)
+    got = pol.act(obs, deterministic)
+    np.testing.assert_array_equal(got, np.asarray(want, np.float32))
+    assert got.dtype == np.float32 and (np.abs(got) <= 1).all()

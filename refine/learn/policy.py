@@ -15,11 +15,14 @@ import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+import torch
+from gymnasium import spaces
 from numpy.typing import NDArray
 from stable_baselines3 import PPO
+from stable_baselines3.common.policies import ActorCriticPolicy
 
 from envs.types import FloatArray
 from refine.learn.ppo import ObsScaler, PPOConfig, set_threads, silenced
@@ -29,6 +32,16 @@ from spectrl.graph import EdgeKey
 
 FORMAT = "autospec.policies"
 VERSION = 1
+
+
+def _plain(pol: Any) -> bool:
+    """A policy whose ``predict`` is a forward pass and a clip (Box spaces, no squashing)."""
+    return (
+        isinstance(pol, ActorCriticPolicy)
+        and isinstance(pol.observation_space, spaces.Box)
+        and isinstance(pol.action_space, spaces.Box)
+        and not pol.squash_output
+    )
 
 
 @dataclass(eq=False)
@@ -50,8 +63,21 @@ class EdgePolicy:
 
     def act(self, obs: NDArray[np.float32], deterministic: bool = True) -> NDArray[np.float32]:
         x = obs if self.scaler is None else self.scaler(obs)
-        action, _ = self.model.predict(x, deterministic=deterministic)
-        return np.asarray(action, dtype=np.float32)
+        pol = self.model.policy
+        if not _plain(pol):
+            action, _ = self.model.predict(x, deterministic=deterministic)
+            return np.asarray(action, dtype=np.float32)
+        # SB3's predict without its per-call switch of every module to eval mode and its
+        # checks, which were most of the cost of a small batch; the same draws and clipping
+        if pol.training:
+            pol.set_training_mode(False)
+        shape = pol.observation_space.shape or ()
+        with torch.no_grad():
+            t = torch.as_tensor(np.asarray(x, dtype=np.float32)).reshape(-1, *shape)
+            a = pol._predict(t, deterministic=deterministic).numpy()
+        box = cast(spaces.Box, pol.action_space)
+        out = np.clip(a.reshape(-1, *(box.shape or ())), box.low, box.high)
+        return np.asarray(out, dtype=np.float32)
 
     def meta(self) -> dict[str, Any]:
         return {
