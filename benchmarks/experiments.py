@@ -133,7 +133,7 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     base = {"n_eval": args.n_eval, "max_refinements": args.max_refinements}
     # a stop is confirmed with as many rollouts as an estimate has
     base["confirm"] = args.n_eval if args.confirm is None else args.confirm
-    for key in ("restarts", "stop_at", "unstick", "unstick_steps", "branches"):
+    for key in ("restarts", "stop_at", "unstick", "unstick_steps", "branches", "hop_horizon"):
         if getattr(args, key) is not None:
             base[key] = getattr(args, key)
     if args.run_workers > 1:  # where a run's jobs run; its results do not depend on it
@@ -212,6 +212,9 @@ def main(argv: list[str] | None = None) -> int:
         "--branches", type=int, default=None, help="RouteRefine's chains per edge (RunConfig)"
     )
     ap.add_argument("--stop-at", type=float, default=None, help="an edge's early stop (RunConfig)")
+    ap.add_argument(
+        "--hop-horizon", type=float, default=None, help="RouteRefine hops' horizon (RunConfig)"
+    )
     ap.add_argument(
         "--confirm", type=int, default=None, help="rollouts confirming a stop (default: --n-eval)"
     )
@@ -378,6 +381,8 @@ def table() -> str:
                 run += f", --unstick {r['config']['unstick']} --unstick-steps {steps}"
             if r["config"].get("branches", 1) > 1:
                 run += f", --branches {r['config']['branches']}"
+            if r["config"].get("hop_horizon", 0) > 0:  # rows from before it had no cap
+                run += f", --hop-horizon {r['config']['hop_horizon']:g}"
             product = f"{b['product']:.3f}" if b.get("measured") else "-"
             lines.append(
                 f"| {doc['experiment']} | {run} | {_fmt(a)} → {_fmt(b)} | {product} | "

@@ -22,6 +22,7 @@ from typing import Any
 from envs.edge import EdgeEnvFactory
 from refine.book import LabelledLearner, RunBook
 from refine.config import DEFAULT_SCENARIO, RESUMABLE, RunConfig, default_out
+from refine.horizons import chain_horizons
 from refine.learn import EdgePolicy, LearnResult
 from refine.learn.plan import chain_switches
 from refine.learn.policy import edge_tag
@@ -325,6 +326,7 @@ def _reevaluate(ctx: _Run, ckpt: Checkpoint) -> LearnResult:
         ctx.tgt.factory,
         reuse=ckpt.policies,
         switches=chain_switches(ckpt.chain.steps),
+        horizons=chain_horizons(ckpt.chain.steps),
     )
     last = ctx.book.history[-1] if ctx.book.history else None
     if last is not None and (last["end_to_end"], last["product"]) != (

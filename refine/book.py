@@ -53,6 +53,7 @@ class LabelledLearner:
         on_edge: Any = None,
         label: str | None = None,
         switches: Sequence[Switch] = (),
+        horizons: Mapping[EdgeKey, int] | None = None,
     ) -> LearnResult:
         name = label or self.label
         out = self._learner(name).learn(
@@ -63,6 +64,7 @@ class LabelledLearner:
             executor=self.executor,
             switches=switches,
             salt=label or "",  # a refinement step's edges get their own seeds
+            horizons=horizons,
         )
         self.labels.append(name)
         return out
@@ -75,11 +77,12 @@ class LabelledLearner:
         reuse: Mapping[EdgeKey, Any] | None = None,
         label: str | None = None,
         switches: Sequence[Switch] = (),
+        horizons: Mapping[EdgeKey, int] | None = None,
     ) -> Job[LearnResult]:
         name = label or self.label
         self.labels.append(name)
         job = self._learner(name).job(
-            graph, factory, reuse=reuse, switches=switches, salt=label or ""
+            graph, factory, reuse=reuse, switches=switches, salt=label or "", horizons=horizons
         )
         return dataclasses.replace(job, name=name)
 

@@ -42,6 +42,7 @@ NONNEGATIVE = (
     "avoid_k",
     "max_refinements",
     "edge_horizon",
+    "hop_horizon",
     "restarts",
     "confirm",
     "unstick",
@@ -79,6 +80,9 @@ class RunConfig:
     stop_at: float = _opt(0.99, "a DiRL edge stops training once its check estimate reaches this")
     confirm: int = _opt(300, "DiRL: rollouts that must confirm a check at --stop-at (0: none)")
     branches: int = _opt(1, "RouteRefine: up to this many chains, one per group of start states")
+    hop_horizon: float = _opt(
+        10.0, "RouteRefine: a hop's steps, in straight-run steps across its boxes (0: no cap)"
+    )
     avoid_k: int = _opt(10, "AvoidRefine's tail length k")
     margin: float = _opt(0.5, "grow each hull by this much (sound: intersected with the original)")
     seed: int = _opt(0, "makes the run reproducible")
@@ -144,7 +148,7 @@ class RunConfig:
             threshold=self.threshold,
             params=Params(avoid_k=self.avoid_k, margin=self.margin),
             max_refinements=self.max_refinements,
-            explore=ExploreConfig(branches=self.branches),
+            explore=ExploreConfig(branches=self.branches, hop_horizon=self.hop_horizon),
             seed=self.seed,
         )
 

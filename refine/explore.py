@@ -44,7 +44,9 @@ class ExploreConfig:
     not in sight of every start state, branch the first waypoints (:mod:`refine.funnel`; it
     needs a learner with ``shaping = "region"``). ``branches``: up to this many parallel
     chains, one per group of start states that see a first waypoint (:mod:`refine.routing`;
-    1: one chain), each group at least ``min_group`` of the start states."""
+    1: one chain), each group at least ``min_group`` of the start states. ``hop_horizon``: each
+    hop's horizon in straight-run steps across its boxes (:mod:`refine.horizons`; 0: the
+    environment's)."""
 
     steps: int = 1_000_000
     batch: int = 256
@@ -58,6 +60,7 @@ class ExploreConfig:
     funnel: bool = False
     branches: int = 1
     min_group: float = 0.1
+    hop_horizon: float = 10.0
 
 
 @dataclass

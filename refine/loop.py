@@ -26,6 +26,7 @@ from typing import Any, Protocol
 from envs.edge import EdgeEnvFactory
 from refine.attempts import AcceptedStep, Attempt, Trial
 from refine.explore import ExploreConfig
+from refine.horizons import candidate_horizons, chain_horizons
 from refine.learn import LearnResult, edge_seed
 from refine.learn.plan import Switch, candidate_switch, chain_switches
 from refine.parallel import Executor, Job, JobFailed, SerialExecutor
@@ -178,8 +179,9 @@ class RefinementRun:
             trial.p_after,
         )
         info = step.info()
-        if "switch" in cand.details:  # the path policy needs it wherever the export goes
-            info["switch"] = cand.details["switch"]
+        for key in ("switch", "horizons"):  # the path policy needs them wherever it goes
+            if key in cand.details:
+                info[key] = cand.details[key]
         self.chain.add(cand.graph, cand.witness, trial.report, info)
         self.result = trial.result
         self.steps.append(step)
@@ -334,7 +336,8 @@ class RefinementRun:
 
         def kw(p: _Pending) -> dict[str, Any]:
             sw = [*chain_switches(self.chain.steps), *candidate_switch(p.cand)]
-            return {"reuse": reuse(p), "label": p.label, "switches": sw}
+            hz = {**chain_horizons(self.chain.steps), **candidate_horizons(p.cand)}
+            return {"reuse": reuse(p), "label": p.label, "switches": sw, "horizons": hz}
 
         if self.executor is None or isinstance(self.executor, SerialExecutor):
             return [self.learner.learn(p.cand.graph, self.factory, **kw(p)) for p in todo]

@@ -63,7 +63,9 @@ class PathPolicy:
             raise AutoSpecError(f"no saved policy for the edges {missing} of the best path")
         self.policies = {e: policies[e] for e in self.edges}
         self.config = config
-        self.horizon = max(p.horizon for p in self.policies.values())
+        #: each edge's horizon: the one its policy was trained with
+        self.horizons = {e: p.horizon for e, p in self.policies.items()}
+        self.horizon = max(self.horizons.values())
         self.deterministic = bool(config.get("deterministic", False))
         # an export from before --unstick has neither option: the run's defaults
         options = RunConfig(
@@ -104,7 +106,7 @@ class PathPolicy:
         return PathFollower(
             [self.graph.vertices[v] for _, v in e],
             [self.graph.edges[x] for x in e],
-            [self.horizon] * len(e),
+            [self.horizons[x] for x in e],
             1,
             self._next,
             start,
@@ -188,7 +190,7 @@ class PathPolicy:
                     tps,
                     n,
                     seed,
-                    self.horizon,
+                    self.horizons,
                     det,
                     self.unstick,
                 )

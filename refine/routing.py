@@ -22,6 +22,7 @@ over, take the chain of the nearest group's anchors.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Sequence
 from fractions import Fraction
@@ -33,6 +34,7 @@ from envs.edge import EdgeEnvFactory, replays
 from envs.types import FloatArray
 from refine.explore import ExploreConfig, Route, explore, near_cells, routes_from, waypoint_boxes
 from refine.funnel import Box
+from refine.horizons import hop_horizons, run_speed
 from refine.learn.plan import Switch
 from refine.learn.task import EdgeTask
 from refine.procedures import Candidate, CannotRefine, Outcome
@@ -74,12 +76,19 @@ def explore_refine(
     if starts is None:
         starts = np.array([np.asarray(z, np.float64)[0] for z in trajectories])
     boxes, details = waypoint_boxes(route, task, starts, config)
+    out: Outcome | None = None
     if config.branches > 1 and details["hop_sight"] and details["hop_sight"][0] < 1.0:
         groups = branch_groups(factory, task, route, starts, config, seed)
         if len(groups) > 1:
-            return branch_refine(g, e, groups, details)
-    entry = (np.asarray(details["entry"], np.float64), route.archive.size * config.width)
-    return route_refine_boxes(g, e, boxes, details, entry)
+            out = branch_refine(g, e, groups, details)
+    if out is None:
+        entry = (np.asarray(details["entry"], np.float64), route.archive.size * config.width)
+        out = route_refine_boxes(g, e, boxes, details, entry)
+    speed = run_speed([*trajectories, route.states])
+    if not isinstance(out, Candidate) or config.hop_horizon <= 0 or speed is None:
+        return out
+    rows = hop_horizons(out.graph, out.train, speed, config.hop_horizon, factory.horizon)
+    return dataclasses.replace(out, details={**out.details, "horizons": rows})
 
 
 def _sees(sight: Sight, sources: FloatArray, hops: Hops) -> np.ndarray:

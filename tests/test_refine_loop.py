@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 
 import refine.loop as loop
+from refine.horizons import chain_horizons
 from refine.learn.plan import Plan
 from refine.loop import RefineConfig, autospec
 from refine.procedures import Candidate
@@ -219,13 +221,17 @@ def test_an_accepted_branch_step_records_its_switch_and_later_learning_gets_it(
     ]
     cand = branch_refine(g, e, groups, {"hop_sight": [0.5]})
     assert isinstance(cand, Candidate)
+    hz = [[u, v, 60 + i] for i, (u, v) in enumerate(cand.train)]  # as explore_refine adds them
+    cand = dataclasses.replace(cand, details={**cand.details, "horizons": hz})
     monkeypatch.setattr(loop, "candidates", lambda *a, **k: [])
     monkeypatch.setattr(loop, "explore_refine", lambda *a, **k: cand)
     given: list[Any] = []
+    horizons: list[Any] = []
 
     class Learner(FakeLearner):
         def learn(self, graph: AbstractGraph, factory: object, **kw: Any) -> Any:
             given.append(list(kw.get("switches", ())))
+            horizons.append(dict(kw.get("horizons") or {}))
             return self.outcome(graph)
 
     def outcome(graph: AbstractGraph) -> FakeResult:
@@ -246,3 +252,7 @@ def test_an_accepted_branch_step_records_its_switch_and_later_learning_gets_it(
     # the second chain ends in its entry waypoint, inside GOAL
     assert sw.chains[1][-2].endswith(".in") and not sw.chains[0][-2].endswith(".in")
     assert given[0] == [] and [s.at for s in given[-1]] == ["START"]
+    # the hops' horizons go to the learner and into the certified step, for later steps
+    want = {(u, v): h for u, v, h in hz}
+    assert horizons[0] == {} and horizons[-1] == want
+    assert chain_horizons(run.chain.steps) == want

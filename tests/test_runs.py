@@ -44,7 +44,7 @@ ARGS = [
     "--max-refinements",
     "1",
     "--seed",
-    "3",
+    "0",
 ]
 
 

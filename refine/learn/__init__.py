@@ -61,12 +61,20 @@ def learn(
     seed: int | None = None,
     on_edge: Callable[[EdgeKey, EdgePolicy], None] | None = None,
     switches: Sequence[Switch] = (),
+    horizons: Mapping[EdgeKey, int] | None = None,
     **kwargs: Any,
 ) -> LearnResult:
-    """Run a learner on ``graph``; see :class:`LearnConfig` for the settings and
-    :class:`Switch` for chains that each serve a share of a vertex's runs."""
+    """Run a learner on ``graph``; see :class:`LearnConfig` for the settings,
+    :class:`Switch` for chains that each serve a share of a vertex's runs and
+    :mod:`refine.horizons` for edges with horizons of their own."""
     return get_learner(learner, config, **kwargs).learn(
-        graph, factory, reuse=reuse, seed=seed, on_edge=on_edge, switches=switches
+        graph,
+        factory,
+        reuse=reuse,
+        seed=seed,
+        on_edge=on_edge,
+        switches=switches,
+        horizons=horizons,
     )
 
 

@@ -40,6 +40,7 @@ class Learner(ABC):
         executor: Executor | None = None,
         switches: Sequence[Switch] = (),
         salt: str = "",
+        horizons: Mapping[EdgeKey, int] | None = None,
     ) -> LearnResult:
         """Learn edge policies for ``graph``. ``reuse``: already trained policies for some
         edges, which are re-evaluated from the new start distributions but not trained.
@@ -49,7 +50,8 @@ class Learner(ABC):
         out-edges), with the same results. ``switches``: chains that each serve a share of a
         vertex's runs (:mod:`refine.learn.plan`; those no longer in ``graph`` are ignored).
         ``salt``: new training seeds for this call (a refinement step that retrains an edge
-        gives it a fresh attempt, not the same seeds that trained it before)."""
+        gives it a fresh attempt, not the same seeds that trained it before). ``horizons``:
+        edges with fewer steps than the environment's horizon (RouteRefine's hops)."""
         cfg = self.config if seed is None else self.config.replace(seed=seed)
         if salt:
             cfg = cfg.replace(salt=salt)
@@ -60,7 +62,7 @@ class Learner(ABC):
                 raise LearnError(
                     f"reused policy for {e[0]!r} -> {e[1]!r}: not an edge of the graph"
                 )
-        session = Session(self.name, graph, factory, cfg, switches)
+        session = Session(self.name, graph, factory, cfg, switches, horizons)
         session.on_edge = on_edge
         session.executor = executor
         self._run(session, dict(reuse or {}))
@@ -75,6 +77,7 @@ class Learner(ABC):
         label: str | None = None,
         switches: Sequence[Switch] = (),
         salt: str = "",
+        horizons: Mapping[EdgeKey, int] | None = None,
     ) -> Job[LearnResult]:
         """This learn call as a job for :mod:`refine.parallel` (a worker process or a Ray
         task), with no progress bar: workers share one terminal. It gives what :meth:`learn`
@@ -85,7 +88,13 @@ class Learner(ABC):
             label or f"{self.name} on {len(graph.edges)} edges",
             learn_in_job,
             (quiet, graph, Shared(factory)),
-            {"reuse": dict(reuse or {}), "label": label, "switches": tuple(switches), "salt": salt},
+            {
+                "reuse": dict(reuse or {}),
+                "label": label,
+                "switches": tuple(switches),
+                "salt": salt,
+                "horizons": dict(horizons or {}),
+            },
         )
 
     @abstractmethod
@@ -101,6 +110,15 @@ def learn_in_job(
     label: str | None,
     switches: Sequence[Switch] = (),
     salt: str = "",
+    horizons: Mapping[EdgeKey, int] | None = None,
 ) -> LearnResult:
     """What a :meth:`Learner.job` runs, wherever it runs."""
-    return learner.learn(graph, factory, reuse=reuse, label=label, switches=switches, salt=salt)
+    return learner.learn(
+        graph,
+        factory,
+        reuse=reuse,
+        label=label,
+        switches=switches,
+        salt=salt,
+        horizons=horizons,
+    )

@@ -78,13 +78,14 @@ def run_path(
     target_points: Mapping[EdgeKey, FloatArray],
     n: int,
     seed: int,
-    edge_horizon: int,
+    edge_horizon: int | Mapping[EdgeKey, int],
     deterministic: bool = True,
     unstick: Unstick | None = None,
 ) -> PathRollouts:
     """Run the path policy ``n`` times from ``factory.initial_states``. Each edge gets at most
-    ``edge_horizon`` steps; a run stops when the path is complete, an edge times out or a state
-    leaves the current edge's safe set (and is not in its target). ``unstick``: as for
+    ``edge_horizon`` steps (one number, or one per edge); a run stops when the path is
+    complete, an edge times out or a state leaves the current edge's safe set (and is not in
+    its target). ``unstick``: as for
     :func:`~refine.learn.rollouts.run_edge`. A :class:`~refine.learn.plan.Plan` routes each
     run at its switches by its state; ``target_points`` then holds every edge of the plan."""
     plan, edges, first, successor = _checked_plan(graph, path, policies)
@@ -92,12 +93,13 @@ def run_path(
     rng = np.random.default_rng(seed)
     starts = np.asarray(factory.initial_states(rng, n), dtype=np.float64)
     tps = np.array([np.asarray(target_points[e], np.float64) for e in edges])
-    total = edge_horizon * plan.depth
+    hz = [edge_horizon[e] if isinstance(edge_horizon, Mapping) else edge_horizon for e in edges]
+    total = max(hz) * plan.depth
     targets = [graph.vertices[e[1]] for e in edges]
     follow = PathFollower(
         targets,
         [graph.edges[e] for e in edges],
-        [edge_horizon] * k,
+        hz,
         n,
         successor,
         None if first is None else first(starts),
@@ -135,7 +137,7 @@ def run_path(
             venv.close()
     trajs = tuple(np.array(S[: int(end[j]) + 1, j]) for j in range(n))
     sat = np.array([satisfies(graph, z) for z in trajs], dtype=bool)
-    return _result(plan, trajs, sat, follow, tuple(edges), (entered, arrive), edge_horizon)
+    return _result(plan, trajs, sat, follow, tuple(edges), (entered, arrive), np.array(hz))
 
 
 def _checked_plan(
@@ -161,7 +163,7 @@ def _result(
     follow: PathFollower,
     edges: tuple[EdgeKey, ...],
     on: tuple[BoolArray, FloatArray],
-    edge_horizon: int,
+    horizons: IntArray,
 ) -> PathRollouts:
     entered, arrive = on
     last = np.minimum(follow.segment, len(edges) - 1)
@@ -169,7 +171,7 @@ def _result(
     for j in unfinished[~entered[last[unfinished], unfinished]]:  # failed on arriving
         entered[last[j], j] = True
         arrive[last[j], j] = trajs[j][-1]
-    timed = ~follow.completed & (follow.seg_steps >= edge_horizon)
+    timed = ~follow.completed & (follow.seg_steps >= horizons[last])
     return PathRollouts(
         plan.main_path, trajs, sat, follow.completed.copy(), edges, last, timed, entered, arrive
     )

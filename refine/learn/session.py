@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -59,6 +59,7 @@ class Session:
         factory: EdgeEnvFactory,
         config: LearnConfig,
         switches: Sequence[Switch] = (),
+        horizons: Mapping[EdgeKey, int] | None = None,
     ) -> None:
         if graph.dim != factory.state_dim:
             raise LearnError(
@@ -76,6 +77,8 @@ class Session:
         #: called with every newly trained edge policy once it is evaluated (checkpointing)
         self.on_edge: Callable[[EdgeKey, EdgePolicy], None] | None = None
         self.horizon = int(config.edge_horizon or factory.horizon)
+        #: edges with a horizon of their own (RouteRefine's hops), at most ``horizon``
+        self.horizons = {e: min(int(h), self.horizon) for e, h in (horizons or {}).items()}
         #: the factory starts non-source edges by replaying the path policy (docs/DESIGN.md §7)
         self.replays = replays(factory)
         #: per vertex, the edge whose reach states are its start pool (its best incoming edge)
@@ -144,12 +147,15 @@ class Session:
                     t.target,
                     t.safe,
                     t.target_point,
-                    self.horizon,
+                    self.horizon_of(e),
                     self.config.deterministic,
                 )
             )
             v = e[0]
         return tuple(reversed(out))
+
+    def horizon_of(self, edge: EdgeKey) -> int:
+        return self.horizons.get(edge, self.horizon)
 
     def task(self, edge: EdgeKey) -> EdgeTask:
         if edge not in self.tasks:
@@ -177,7 +183,7 @@ class Session:
             edge,
             self.task(edge),
             self.config,
-            self.horizon,
+            self.horizon_of(edge),
             pool=pool,
             prefix=self.prefix(u) if self.replays and not source else None,
         )
@@ -382,7 +388,7 @@ class Session:
             {e: self.task(e).target_point for e in plan.edges},
             self.config.n_path_eval,
             edge_seed(self.config.seed, ("", ""), "path"),
-            self.horizon,
+            {e: self.horizon_of(e) for e in plan.edges},
             self.config.deterministic,
             self.config.unstick,
         )
