@@ -11,7 +11,6 @@ import pytest
 
 from envs.adapters import edge_env_factory
 from envs.scenarios import spec_for
-from refine.explore import ExploreConfig
 from refine.horizons import (
     HOP_MIN,
     as_horizons,
@@ -27,8 +26,7 @@ from refine.routing import explore_refine
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph
 from spectrl.regions import Region
-
-SMALL = ExploreConfig(steps=400_000, batch=128, off_path=20)
+from tests.test_explore import SMALL, _add9
 
 
 def _line(n: int, step: float) -> np.ndarray:
@@ -75,14 +73,6 @@ def test_recorded_horizons_are_read_back_and_checked() -> None:
         chain_horizons([{"info": {"horizons": [["a", "b"]]}}])
     with pytest.raises(LearnError, match="at least 1 step"):
         as_horizons([["a", "b", 0]])
-
-
-def _add9() -> tuple:
-    g = spec_for("add9").compile()
-    f = edge_env_factory("add9")
-    (e,) = [k for k in g.edges if k[1] == "GOAL"]
-    starts = f.initial_states(np.random.default_rng(0), 16)
-    return g, f, e, [s[None] for s in starts]
 
 
 def test_route_refine_gives_each_hop_a_horizon_and_the_learner_uses_it() -> None:
