@@ -133,7 +133,8 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     base = {"n_eval": args.n_eval, "max_refinements": args.max_refinements}
     # a stop is confirmed with as many rollouts as an estimate has
     base["confirm"] = args.n_eval if args.confirm is None else args.confirm
-    for key in ("restarts", "stop_at", "unstick", "unstick_steps", "branches", "hop_horizon"):
+    opts = ("restarts", "stop_at", "unstick", "unstick_steps", "branches", "hop_horizon")
+    for key in (*opts, "hop_stop"):
         if getattr(args, key) is not None:
             base[key] = getattr(args, key)
     if args.run_workers > 1:  # where a run's jobs run; its results do not depend on it
@@ -177,8 +178,8 @@ def _key(target: str, config: dict[str, Any]) -> str:
     """A run's identity: its target and the options its results depend on."""
     from refine.config import RunConfig
 
-    # a row written before an option existed ran at its default
-    options = RunConfig(**config).result_options()
+    # a row written before an option existed ran as RunConfig.from_json says (LEGACY)
+    options = RunConfig.from_json(config).result_options()
     return json.dumps([target, options], sort_keys=True)
 
 
@@ -215,6 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--hop-horizon", type=float, default=None, help="RouteRefine hops' horizon (RunConfig)"
     )
+    ap.add_argument("--hop-stop", type=float, default=None, help="a hop's early stop (RunConfig)")
     ap.add_argument(
         "--confirm", type=int, default=None, help="rollouts confirming a stop (default: --n-eval)"
     )
@@ -383,6 +385,8 @@ def table() -> str:
                 run += f", --branches {r['config']['branches']}"
             if r["config"].get("hop_horizon", 0) > 0:  # rows from before it had no cap
                 run += f", --hop-horizon {r['config']['hop_horizon']:g}"
+            if r["config"].get("hop_stop", 0) > 0:  # rows from before it stopped at --stop-at
+                run += f", --hop-stop {r['config']['hop_stop']:g}"
             product = f"{b['product']:.3f}" if b.get("measured") else "-"
             lines.append(
                 f"| {doc['experiment']} | {run} | {_fmt(a)} → {_fmt(b)} | {product} | "

@@ -26,6 +26,9 @@ LEARNERS = ("dirl", "lsts")
 BACKENDS = ("process", "ray")
 #: options that say where a run's jobs ran, not what it computed (the export leaves them out)
 PLACEMENT = ("workers", "backend", "address")
+#: options added after runs were recorded without them, and the value that reproduces those
+#: runs (a run directory or export that lacks one ran as if it had this)
+LEGACY = {"hop_horizon": 0.0, "hop_stop": 0.0}
 
 
 def default_out(target: str, seed: int) -> Path:
@@ -83,6 +86,9 @@ class RunConfig:
     hop_horizon: float = _opt(
         10.0, "RouteRefine: a hop's steps, in straight-run steps across its boxes (0: no cap)"
     )
+    hop_stop: float = _opt(
+        0.998, "RouteRefine: a hop stops training once its check reaches this (0: --stop-at)"
+    )
     avoid_k: int = _opt(10, "AvoidRefine's tail length k")
     margin: float = _opt(0.5, "grow each hull by this much (sound: intersected with the original)")
     seed: int = _opt(0, "makes the run reproducible")
@@ -113,6 +119,8 @@ class RunConfig:
         for key in ("threshold", "stop_at"):
             if not 0.0 < getattr(self, key) <= 1.0:
                 raise _error(f"{key} must be in (0, 1], got {getattr(self, key)}")
+        if not 0.0 <= self.hop_stop <= 1.0:
+            raise _error(f"hop_stop must be in (0, 1] or 0 (off), got {self.hop_stop}")
 
     def learn_config(self, *, log_dir: str | None = None, progress: bool = False) -> LearnConfig:
         from refine.learn import LearnConfig, Unstick, get_config
@@ -135,6 +143,7 @@ class RunConfig:
             edge_horizon=self.edge_horizon or None,
             restarts=self.restarts,
             stop_at=self.stop_at,
+            hop_stop_at=self.hop_stop or None,
             confirm=self.confirm,
             unstick=Unstick(self.unstick, self.unstick_steps) if self.unstick else None,
         )
@@ -178,7 +187,7 @@ class RunConfig:
             want = type(known[k].default)
             if not _is_a(v, want):
                 raise _error(f"{where}: {k} must be a {want.__name__}, got {v!r}")
-        return cls(**doc)
+        return cls(**{**LEGACY, **doc})
 
 
 def _is_a(value: Any, want: type) -> bool:

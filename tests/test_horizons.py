@@ -93,6 +93,36 @@ def test_route_refine_gives_each_hop_a_horizon_and_the_learner_uses_it() -> None
     assert capped.horizon_of(hop) == 30  # never past the run's own edge horizon
 
 
+def test_a_hop_trains_to_its_own_stop_and_other_edges_to_the_edge_stop() -> None:
+    g, f, e, trajs = _add9()
+    out = explore_refine(g, e, trajs, f, SMALL, seed=1)
+    assert isinstance(out, Candidate)
+    hop, other = out.train[1], out.train[2]
+    conf = LearnConfig(stop_at=0.99, hop_stop_at=0.998)
+    s = Session("dirl", out.graph, f, conf, horizons={hop: candidate_horizons(out)[hop]})
+    for k in (hop, other):
+        s.set_starts(k[0], out.graph.vertices[k[0]].sample(8, np.random.default_rng(0)))
+    assert s.job(hop).config.stop_at == 0.998
+    assert s.job(other).config.stop_at == 0.99  # an edge without a hop horizon is no hop
+    same = LearnConfig(stop_at=0.99)
+    assert same.for_hop() is same  # no hop stop: a hop stops where any edge does
+    with pytest.raises(LearnError, match="hop_stop_at must be in"):
+        LearnConfig(hop_stop_at=1.5)
+
+
+def test_runs_recorded_before_the_hop_options_resume_without_them() -> None:
+    from refine.config import RunConfig
+    from spectrl.errors import AutoSpecError
+
+    old = RunConfig.from_json({"seed": 3})  # a run.json from before hop horizons and stops
+    assert (old.hop_horizon, old.hop_stop) == (0.0, 0.0)
+    assert old.learn_config().hop_stop_at is None
+    new = RunConfig()
+    assert new.learn_config().hop_stop_at == new.hop_stop > new.stop_at
+    with pytest.raises(AutoSpecError, match="hop_stop"):
+        RunConfig(hop_stop=2.0)
+
+
 class _Still:
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         return np.zeros((len(obs), 2), np.float32)

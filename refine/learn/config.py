@@ -32,6 +32,9 @@ class LearnConfig:
       benchmarks/dirl_rooms.py; 48k (six checks of 8192) did not.
     * ``confirm``: when a check reaches ``stop_at``, this many more rollouts must agree (the
       pooled estimate still at least ``stop_at``) before the edge stops (0: stop at once).
+    * ``hop_stop_at``: ``stop_at`` for the edges with horizons of their own (RouteRefine's
+      hops, :mod:`refine.horizons`; ``None``: ``stop_at``). A chain of n hops is as sure as
+      the product of its hops, so a hop must be surer than an edge the chain replaces.
     * ``restarts``: an edge whose best check reached its target but not ``stop_at`` is
       trained again from another seed, at most this many times; the best attempt is kept.
     * ``keep_best``: when an edge stops below its best check estimate (patience, budget),
@@ -60,6 +63,7 @@ class LearnConfig:
     keep_best: bool = True
     restarts: int = 0
     confirm: int = 0
+    hop_stop_at: float | None = None
     n_eval: int = 1000
     n_path_eval: int = 1000
     edge_horizon: int | None = None
@@ -83,8 +87,10 @@ class LearnConfig:
             raise LearnError(f"LearnConfig.n_path_eval must be >= 0, got {self.n_path_eval!r}")
         if self.edge_horizon is not None and self.edge_horizon < 1:
             raise LearnError(f"LearnConfig.edge_horizon must be >= 1, got {self.edge_horizon}")
-        if self.stop_at is not None and not 0.0 < self.stop_at <= 1.0:
-            raise LearnError(f"LearnConfig.stop_at must be in (0, 1], got {self.stop_at}")
+        for key in ("stop_at", "hop_stop_at"):
+            v = getattr(self, key)
+            if v is not None and not 0.0 < v <= 1.0:
+                raise LearnError(f"LearnConfig.{key} must be in (0, 1], got {v}")
         if self.give_up is not None and self.give_up < 1:
             raise LearnError(f"LearnConfig.give_up must be >= 1, got {self.give_up}")
         for key in ("restarts", "confirm"):
@@ -101,6 +107,10 @@ class LearnConfig:
 
     def replace(self, **changes: Any) -> LearnConfig:
         return dataclasses.replace(self, **changes)
+
+    def for_hop(self) -> LearnConfig:
+        """What a hop (an edge with a horizon of its own) trains with."""
+        return self if self.hop_stop_at is None else self.replace(stop_at=self.hop_stop_at)
 
     def to_json(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

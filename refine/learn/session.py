@@ -182,7 +182,7 @@ class Session:
         return EdgeJob(
             edge,
             self.task(edge),
-            self.config,
+            self.config.for_hop() if edge in self.horizons else self.config,
             self.horizon_of(edge),
             pool=pool,
             prefix=self.prefix(u) if self.replays and not source else None,
