@@ -374,6 +374,8 @@ def table() -> str:
                 run += f" (stopped after {len(r['accepted'])} steps)"
             if r.get("commit"):
                 run += f", code {r['commit']}"
+            if r["config"].get("max_refinements", 10) != 10:
+                run += f", --max-refinements {r['config']['max_refinements']}"
             if r["config"].get("workers", 1) > 1:
                 run += f", {r['config']['workers']} workers"
             if r["config"].get("restarts", 0) > 0:
