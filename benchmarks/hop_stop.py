@@ -26,7 +26,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.route_chain import chain_config, chain_graph, setup  # noqa: E402
+from benchmarks.route_chain import chain_config, chain_graph, explored_candidate  # noqa: E402
 
 
 def arm(cand: Any, edge: Any, src: Any, f: Any, seed: int, stop: float, a: Any) -> dict[str, Any]:
@@ -66,19 +66,12 @@ def main() -> None:
     a = ap.parse_args()
     import torch
 
-    from refine.explore import ExploreConfig
-    from refine.procedures import Candidate
-    from refine.routing import explore_refine
     from spectrl.atomic import atomic_write_text
 
     torch.set_num_threads(1)
-    edge = tuple(a.edge.split(","))
-    rooms = [tuple(int(v) for v in r.split(",")) for r in a.room.split(";")]
     doc = json.loads(a.out.read_text()) if a.out.exists() else {"rows": []}
     for seed in [int(s) for s in a.seeds.split(",")]:
-        g, src, f, _task, starts = setup(edge, rooms, seed)  # type: ignore[arg-type]
-        cand = explore_refine(g, edge, [s[None] for s in starts], f, ExploreConfig(), seed)
-        assert isinstance(cand, Candidate), cand
+        edge, src, f, cand = explored_candidate(a.edge, a.room, seed)
         row: dict[str, Any] = {"edge": list(edge), "rooms": a.room, "seed": seed}
         row["n_hops"] = len(cand.route)
         row["arms"] = [arm(cand, edge, src, f, seed, float(s), a) for s in a.stops.split(",")]

@@ -66,6 +66,22 @@ def setup(
     return g, src, f, task, starts
 
 
+def explored_candidate(edge_text: str, rooms_text: str, seed: int) -> tuple[Any, Any, Any, Any]:
+    """RouteRefine's candidate for hundred's ``edge_text`` (``"M1,M3"``) from 50 start states in
+    ``rooms_text`` (``"5,1;4,1"``), as the chain benchmarks compare arms on it: the edge, its
+    source region, the factory and the candidate."""
+    from refine.explore import ExploreConfig
+    from refine.procedures import Candidate
+    from refine.routing import explore_refine
+
+    edge = tuple(edge_text.split(","))
+    rooms = [tuple(int(v) for v in r.split(",")) for r in rooms_text.split(";")]
+    g, src, f, _task, starts = setup(edge, rooms, seed)  # type: ignore[arg-type]
+    cand = explore_refine(g, edge, [s[None] for s in starts], f, ExploreConfig(), seed)
+    assert isinstance(cand, Candidate), cand
+    return edge, src, f, cand
+
+
 def placed(target: str, layout: int, edge: tuple[str, str], seed: int) -> dict[str, Any]:
     """``edge`` of a target's own spec explored once from 50 of its initial states and its
     waypoints placed: the graph, factory, task, waypoint boxes, details and entry waypoint."""
