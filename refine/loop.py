@@ -32,7 +32,14 @@ from refine.learn.plan import Switch, candidate_switch, chain_switches
 from refine.parallel import Executor, Job, JobFailed, SerialExecutor
 from refine.procedures import Candidate, CannotRefine, Outcome, Params, candidates
 from refine.routing import explore_refine
-from refine.scoring import baseline, no_op, reusable, route_success, weak_edges
+from refine.scoring import (
+    baseline,
+    no_op,
+    reusable,
+    route_success,
+    stop_reason,
+    weak_edges,
+)
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
 from verify.export import CertifiedChain
@@ -150,12 +157,7 @@ class RefinementRun:
             weak = weak_edges(self.result, self.config.threshold, self.tried)
             if not weak:
                 p = self.config.threshold
-                below = any(ro.p_hat < p for ro in self.result.rollouts.values())
-                self.stop_reason = (
-                    "no weak edge left to refine: each was tried at its current estimate"
-                    if below
-                    else f"every learned edge reaches p = {p}"
-                )
+                self.stop_reason = stop_reason(self.result, p, self.tried)
                 break
             self.refine(weak[0])
         self.log(self.stop_reason)

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from refine.learn import LearnResult
-from refine.learn.plan import Switch, edge_gains
+from refine.learn.plan import Switch, best_plan, edge_gains
 from refine.procedures import Candidate, CannotRefine, Outcome
 from spectrl.graph import AbstractGraph, EdgeKey
 
@@ -62,9 +62,10 @@ def weak_edges(
 ) -> list[EdgeKey]:
     """Learned edges below ``p`` that were not tried yet, or whose estimate has changed since
     they were tried (``done``: the estimate then, None if unknown): those on the best path
-    first, then the rest; each group weakest first, ties in path order (the edge that blocks a
-    path is the one to repair). With switches on the plan, its edges come by what their
-    repair would gain end to end (:func:`~refine.learn.plan.edge_gains`): a weak chain that
+    first, then those off it that :func:`could_beat` it; each group weakest first, ties in
+    path order (the edge that blocks a path is the one to repair). With switches on the plan,
+    its edges come by what their repair would gain end to end
+    (:func:`~refine.learn.plan.edge_gains`): a weak chain that
     few runs take waits for one that many take."""
     weak = [
         e
@@ -78,8 +79,37 @@ def weak_edges(
         first.sort(key=lambda e: -gain[e])
     else:
         first.sort(key=lambda e: result.rollouts[e].p_hat)  # stable: ties keep path order
-    rest = sorted((e for e in weak if e not in first), key=lambda e: result.rollouts[e].p_hat)
-    return first + rest
+    rest = [e for e in weak if e not in first and could_beat(result, e)]
+    return first + sorted(rest, key=lambda e: result.rollouts[e].p_hat)
+
+
+def stop_reason(result: LearnResult, threshold: float, done: Mapping[EdgeKey, float | None]) -> str:
+    """Why the loop stops once :func:`weak_edges` is empty, for the log and the summary."""
+    below = [e for e, ro in result.rollouts.items() if ro.p_hat < threshold]
+    if not below:
+        return f"every learned edge reaches p = {threshold}"
+    on = set(result.plan.edges) if result.plan is not None else set()
+    fresh = [e for e in below if e not in done or changed(done[e], result.rollouts[e].p_hat)]
+    off = [e for e in fresh if e not in on]
+    if off:
+        return (
+            f"no weak edge left to refine: {len(off)} off the best plan could not beat its "
+            f"product {result.product:.3f} even if certain; the rest were tried at their "
+            "current estimates"
+        )
+    return "no weak edge left to refine: each was tried at its current estimate"
+
+
+def could_beat(result: LearnResult, e: EdgeKey) -> bool:
+    """Whether repairing ``e``, an edge off the best plan, could give a better plan: were ``e``
+    certain, and every edge not learned yet certain too (an optimistic bound), would the best
+    plan beat today's? If not, the estimates say its repair is time spent for nothing (a weak
+    branch of a choice whose other branch already works better than it ever could)."""
+    est = {k: 1.0 for k in result.graph.edges} | result.estimates | {e: 1.0}
+    plan = result.plan
+    switches = {s.at: s for s in plan.switches} if plan is not None else {}
+    _, bound = best_plan(result.graph, est, switches, result.shares)
+    return bound > result.product * (1 + 1e-9)
 
 
 def changed(then: float | None, now: float) -> bool:

@@ -14,7 +14,7 @@ target vertex's index) need not be, and consecutive vertices may share an index.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -215,12 +215,30 @@ def satisfies(graph: AbstractGraph, trajectory: np.ndarray) -> bool:
     return bool(reach_indices(graph, trajectory)[1])
 
 
+def satisfies_all(graph: AbstractGraph, trajectories: Sequence[np.ndarray]) -> np.ndarray:
+    """:func:`satisfies` of each trajectory, with one membership test per region for all of
+    them together (a thousand runs of a long path each testing every region was most of the
+    verdicts' time)."""
+    if not trajectories:
+        return np.zeros(0, dtype=bool)
+    Zs = [_checked(graph, z) for z in trajectories]
+    first = np.cumsum([0, *(len(z) for z in Zs[:-1])])
+    R = _reach(graph, np.concatenate(Zs), first)
+    hit = np.logical_or.reduce([R[f] for f in graph.finals])
+    return np.logical_or.reduceat(hit, first)
+
+
 def reach_indices(
     graph: AbstractGraph, trajectory: np.ndarray
 ) -> tuple[dict[str, np.ndarray], bool]:
     """For every vertex ``v``, the indices ``i`` at which some path from the source can be at
     ``v`` (``ζ[i] ∈ β(v)`` and everything before it justified); and whether a final vertex is
     reached."""
+    R = _reach(graph, _checked(graph, trajectory), np.zeros(1, dtype=np.int64))
+    return R, any(R[f].any() for f in graph.finals)
+
+
+def _checked(graph: AbstractGraph, trajectory: np.ndarray) -> np.ndarray:
     Z = np.asarray(trajectory, dtype=float)
     if Z.ndim != 2 or Z.shape[1] != graph.dim or Z.shape[0] == 0:
         raise GraphError(
@@ -228,23 +246,33 @@ def reach_indices(
         )
     if not np.all(np.isfinite(Z)):
         raise GraphError("the trajectory contains NaN or infinite states")
+    return Z
+
+
+def _reach(graph: AbstractGraph, Z: np.ndarray, first: np.ndarray) -> dict[str, np.ndarray]:
+    """The reach sets of the trajectories laid end to end in ``Z``, ``first`` their first
+    indices: a scan over the vertices in topological order, each edge in one vector pass."""
     n = Z.shape[0]
     inside = {v: r.contains(Z) for v, r in graph.vertices.items()}
     R = {v: np.zeros(n, dtype=bool) for v in graph.vertices}
-    R[graph.source][0] = bool(inside[graph.source][0])
+    R[graph.source][first] = inside[graph.source][first]
     order = graph.topological_order()
     if order is None:
         raise GraphError(f"the graph has a cycle {graph.find_cycle()}; abstract graphs are DAGs")
+    steps = np.arange(n)
+    begins = np.zeros(n, dtype=np.int64)
+    begins[first] = first
+    begins = np.maximum.accumulate(begins)  # the first index of each state's own trajectory
     for u in order:
         if not R[u].any():
             continue
+        # the last index <= t reached at u in t's own trajectory, and the last unsafe index
+        # < t (-1: none); an earlier trajectory's unsafe index lies before every reach
+        reached = np.maximum.accumulate(np.where(R[u], steps, -1))
+        reached[reached < begins] = -1
         for v in graph.successors(u):
-            safe = graph.edges[(u, v)].contains(Z)
-            active = False
-            ru, rv, iv = R[u], R[v], inside[v]
-            for t in range(n):
-                # active: some i <= t is reached at u and every state in [i, t) is safe
-                active = bool(ru[t]) or (active and bool(safe[t - 1]))
-                if active and iv[t]:
-                    rv[t] = True
-    return R, any(R[f].any() for f in graph.finals)
+            unsafe = np.where(graph.edges[(u, v)].contains(Z), -1, steps)
+            broken = np.concatenate(([-1], np.maximum.accumulate(unsafe)[:-1]))
+            # at v at t: some i <= t is reached at u and every state in [i, t) is safe
+            R[v] |= inside[v] & (reached > broken)
+    return R

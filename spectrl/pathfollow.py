@@ -60,10 +60,17 @@ class PathFollower:
             self.alive[:] = False
             self.completed[:] = True
 
-    def on(self, i: int) -> BoolArray:
-        """The live runs on edge ``i``."""
-        out: BoolArray = self.alive & (self.segment == i)
-        return out
+    def groups(self) -> list[tuple[int, IntArray]]:
+        """The live runs by the edge they are on: ``(i, runs)`` for each edge some run is on.
+        A long path has most of its edges empty at any step: only the occupied ones are
+        visited, and each tests only its own runs' states."""
+        live = np.flatnonzero(self.alive)
+        if live.size == 0:
+            return []
+        seg = self.segment[live]
+        order = np.argsort(seg, kind="stable")
+        edges, first = np.unique(seg[order], return_index=True)
+        return list(zip(edges.tolist(), np.split(live[order], first[1:]), strict=True))
 
     def observe(self, states: NDArray[np.float64]) -> BoolArray:
         """Advance on the current states (one row per run): hand over while a state is in the
@@ -74,10 +81,8 @@ class PathFollower:
             return np.zeros(len(self.alive), dtype=bool)
         for _ in range(self.k):
             moved = np.zeros(len(self.alive), dtype=bool)
-            for i in range(self.k):
-                m = self.on(i)
-                if m.any():
-                    moved |= m & self.targets[i].contains(states)
+            for i, runs in self.groups():
+                moved[runs] = self.targets[i].contains(states[runs])
             if self.successor is None:
                 self.segment += moved
             elif moved.any():
@@ -88,10 +93,8 @@ class PathFollower:
             self.alive &= ~fin
             if not moved.any():
                 break
-        for i in range(self.k):
-            m = self.on(i)
-            if m.any():
-                self.alive &= ~(m & ~self.safes[i].contains(states))
+        for i, runs in self.groups():
+            self.alive[runs] &= self.safes[i].contains(states[runs])
         self.alive &= ~(self.seg_steps >= self.horizons[np.minimum(self.segment, self.k - 1)])
         ended: BoolArray = before & ~self.alive
         return ended

@@ -27,6 +27,7 @@ from spectrl.formula import (
     format_predicate,
     meet,
 )
+from spectrl.graph import AbstractGraph, reach_indices, satisfies_all
 from spectrl.parser import parse_formula
 from spectrl.regions import Region
 from spectrl.semantics import robustness, satisfies
@@ -188,6 +189,38 @@ def test_compile_agrees_with_semantics_and_is_exercised() -> None:
 def test_compile_agrees_hypothesis(seed: int) -> None:
     f, dim, Z, _ = case(seed)
     check(f, dim, Z)
+
+
+def step_by_step(g: AbstractGraph, Z: np.ndarray) -> dict[str, np.ndarray]:
+    """The monitor's reach sets, one time step at a time (what the vectorised scan replaced)."""
+    inside = {v: r.contains(Z) for v, r in g.vertices.items()}
+    R = {v: np.zeros(len(Z), dtype=bool) for v in g.vertices}
+    R[g.source][0] = bool(inside[g.source][0])
+    for u in g.topological_order() or []:
+        for v in g.successors(u):
+            safe, active = g.edges[(u, v)].contains(Z), False
+            for t in range(len(Z)):
+                active = bool(R[u][t]) or (active and bool(safe[t - 1]))
+                R[v][t] |= active and bool(inside[v][t])
+    return R
+
+
+def test_the_monitor_reach_sets_match_a_step_by_step_scan() -> None:
+    for seed in range(120):
+        f, dim, Z, _ = case(seed)
+        g = compile_formula(f, dim)
+        R, _ = reach_indices(g, Z)
+        want = step_by_step(g, Z)
+        assert all(np.array_equal(R[v], want[v]) for v in g.vertices), format_formula(f)
+    # many trajectories at once, of different lengths, as the end-to-end verdicts take them
+    rng = np.random.default_rng(7)
+    for seed in range(40):
+        f, dim, Z, _ = case(seed)
+        g = compile_formula(f, dim)
+        runs = [Z, *(Z[: int(rng.integers(1, len(Z) + 1))] for _ in range(4)), Z[::-1], Z[:1]]
+        want = [g.satisfies(z) for z in runs]
+        assert satisfies_all(g, runs).tolist() == want, format_formula(f)
+    assert satisfies_all(g, []).shape == (0,)
 
 
 @settings(max_examples=60, deadline=None)

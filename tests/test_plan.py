@@ -22,7 +22,7 @@ from refine.learn.plan import (
     plan_value,
 )
 from refine.learn.result import best_path
-from refine.scoring import weak_edges
+from refine.scoring import could_beat, stop_reason, weak_edges
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph
 from spectrl.pathfollow import PathFollower
@@ -113,7 +113,7 @@ def test_edge_gains_weigh_a_chain_by_its_share() -> None:
     g, sw = _diamond()
     est = {("S", "A"): 0.9, ("A", "T"): 0.5, ("S", "B"): 0.9, ("B", "T"): 0.2, ("S", "T"): 0.0}
     shares = {"S": np.array([0.9, 0.1])}
-    plan, _ = best_plan(g, est, {"S": sw}, shares)
+    plan, value = best_plan(g, est, {"S": sw}, shares)
     assert plan is not None and plan.switches == [sw]
     gain = edge_gains(plan, est, shares)
     assert gain[("A", "T")] == pytest.approx(0.9 * 0.9 * 0.5)
@@ -121,7 +121,9 @@ def test_edge_gains_weigh_a_chain_by_its_share() -> None:
     assert gain[("S", "A")] == pytest.approx(0.9 * 0.1 * 0.5)
     # the loop repairs the chain most runs take first, though the other's edge is weaker
     ro = {e: SimpleNamespace(p_hat=p) for e, p in est.items()}
-    res = SimpleNamespace(rollouts=ro, plan=plan, estimates=est, shares=shares)
+    res = SimpleNamespace(
+        rollouts=ro, plan=plan, estimates=est, shares=shares, graph=g, product=value
+    )
     assert weak_edges(res, 0.99, {})[:2] == [("A", "T"), ("B", "T")]  # type: ignore[arg-type]
     # along a path the gains order the edges as their estimates do
     line = {("S", "A"): 0.7, ("A", "T"): 0.4, ("S", "T"): 0.1}
@@ -324,3 +326,37 @@ def test_a_join_mixes_arrivals_by_share_and_chain_success() -> None:
     assert arrivals(chain_joins([sw])["T"], rollouts, starts, 40, rng) is None  # type: ignore[arg-type]
     assert _apportion(np.array([0.999, 0.001]), 10) == [9, 1]
     assert sum(_apportion(np.array([0.2, 0.3, 0.5]), 7)) == 7
+
+
+def _scored(g: AbstractGraph, est: dict[tuple[str, str], float]) -> SimpleNamespace:
+    """What the loop's scoring reads of a learner's result, for a plan without switches."""
+    path, prod = best_path(g, est)
+    plan = None if path is None else Plan.linear(g, path)
+    ro = {e: SimpleNamespace(p_hat=p) for e, p in est.items()}
+    return SimpleNamespace(rollouts=ro, plan=plan, estimates=est, shares={}, graph=g, product=prod)
+
+
+def test_an_off_path_edge_is_refined_only_if_its_repair_could_beat_the_best_path() -> None:
+    g, _ = _diamond()
+    # S -> A -> T at 0.95 * 0.95 = 0.9025; the other branch at best 0.9 * 1 or 1 * 0.3
+    est = {("S", "A"): 0.95, ("A", "T"): 0.95, ("S", "B"): 0.9, ("B", "T"): 0.3, ("S", "T"): 0.0}
+    res = _scored(g, est)
+    assert not could_beat(res, ("B", "T")) and not could_beat(res, ("S", "B"))
+    assert could_beat(res, ("S", "T"))  # certain, the direct edge would be the best path
+    assert weak_edges(res, 0.99, {}) == [("S", "A"), ("A", "T"), ("S", "T")]  # type: ignore[arg-type]
+    tried = {e: p for e, p in est.items() if e not in {("B", "T"), ("S", "B")}}
+    assert weak_edges(res, 0.99, tried) == []  # type: ignore[arg-type]
+    assert "2 off the best plan could not beat its product 0.902" in stop_reason(
+        res,  # type: ignore[arg-type]
+        0.99,
+        tried,
+    )
+    # with S -> B near certain, repairing B -> T could beat the path: it is refined
+    res = _scored(g, est | {("S", "B"): 0.99})
+    assert weak_edges(res, 0.99, tried) == [("B", "T")]  # type: ignore[arg-type]
+    # an edge not learned yet (its tail never reached) counts as certain in the bound
+    res = _scored(g, {e: p for e, p in est.items() if e != ("B", "T")})
+    assert could_beat(res, ("S", "B"))
+    # every edge at p: nothing to say but that
+    res = _scored(g, dict.fromkeys(est, 0.995))
+    assert stop_reason(res, 0.99, {}) == "every learned edge reaches p = 0.99"  # type: ignore[arg-type]

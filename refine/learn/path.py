@@ -16,7 +16,7 @@ from refine.learn.seeding import seeded
 from refine.learn.stats import wilson_interval
 from refine.learn.unstick import Unstick, unsticker
 from spectrl.errors import LearnError
-from spectrl.graph import AbstractGraph, EdgeKey, satisfies
+from spectrl.graph import AbstractGraph, EdgeKey, satisfies_all
 from spectrl.pathfollow import PathFollower
 
 
@@ -126,17 +126,15 @@ def run_path(
                     break
                 obs = factory.set_targets(venv, tps[np.minimum(follow.segment, k - 1)])
                 act = np.zeros((n, *np.shape(venv.action_space.sample())), dtype=np.float32)
-                for i, e in enumerate(edges):
-                    m = follow.on(i)
-                    if m.any():
-                        act[m] = policies[e].act(obs[m], deterministic)
+                for i, runs in follow.groups():
+                    act[runs] = policies[edges[i]].act(obs[runs], deterministic)
                 venv.step(act if free is None else free(S[t], act, follow.alive))
                 S[t + 1] = factory.states(venv)
                 follow.tick()
         finally:
             venv.close()
     trajs = tuple(np.array(S[: int(end[j]) + 1, j]) for j in range(n))
-    sat = np.array([satisfies(graph, z) for z in trajs], dtype=bool)
+    sat = satisfies_all(graph, trajs)
     return _result(plan, trajs, sat, follow, tuple(edges), (entered, arrive), np.array(hz))
 
 

@@ -22,7 +22,8 @@ import torch
 from gymnasium import spaces
 from numpy.typing import NDArray
 from stable_baselines3 import PPO
-from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy, BaseModel
 
 from envs.types import FloatArray
 from refine.learn.ppo import ObsScaler, PPOConfig, set_threads, silenced
@@ -42,6 +43,21 @@ def _plain(pol: Any) -> bool:
         and isinstance(pol.action_space, spaces.Box)
         and not pol.squash_output
     )
+
+
+def _gaussian_action(
+    pol: ActorCriticPolicy, obs: torch.Tensor, deterministic: bool
+) -> torch.Tensor:
+    """SB3's ``_predict`` for a diagonal Gaussian without building the distribution, whose
+    argument checks were most of a long path's rollout: the mean, or ``Normal(mean,
+    std).rsample()`` as torch draws it (one ``normal_`` of the batch's shape), the same
+    numbers from the same generator."""
+    features = BaseModel.extract_features(pol, obs, pol.pi_features_extractor)
+    mean: torch.Tensor = pol.action_net(pol.mlp_extractor.forward_actor(features))
+    if deterministic:
+        return mean
+    std = torch.ones_like(mean) * pol.log_std.exp()
+    return mean + torch.empty(mean.shape, dtype=mean.dtype).normal_() * std
 
 
 @dataclass(eq=False)
@@ -74,7 +90,10 @@ class EdgePolicy:
         shape = pol.observation_space.shape or ()
         with torch.no_grad():
             t = torch.as_tensor(np.asarray(x, dtype=np.float32)).reshape(-1, *shape)
-            a = pol._predict(t, deterministic=deterministic).numpy()
+            if type(pol.action_dist) is DiagGaussianDistribution:
+                a = _gaussian_action(pol, t, deterministic).numpy()
+            else:
+                a = pol._predict(t, deterministic=deterministic).numpy()
         box = cast(spaces.Box, pol.action_space)
         out = np.clip(a.reshape(-1, *(box.shape or ())), box.low, box.high)
         return np.asarray(out, dtype=np.float32)
