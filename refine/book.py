@@ -54,6 +54,7 @@ class LabelledLearner:
         label: str | None = None,
         switches: Sequence[Switch] = (),
         horizons: Mapping[EdgeKey, int] | None = None,
+        end_to_end: bool = True,
     ) -> LearnResult:
         name = label or self.label
         out = self._learner(name).learn(
@@ -65,6 +66,7 @@ class LabelledLearner:
             switches=switches,
             salt=label or "",  # a refinement step's edges get their own seeds
             horizons=horizons,
+            end_to_end=end_to_end,
         )
         self.labels.append(name)
         return out
@@ -78,11 +80,18 @@ class LabelledLearner:
         label: str | None = None,
         switches: Sequence[Switch] = (),
         horizons: Mapping[EdgeKey, int] | None = None,
+        end_to_end: bool = True,
     ) -> Job[LearnResult]:
         name = label or self.label
         self.labels.append(name)
         job = self._learner(name).job(
-            graph, factory, reuse=reuse, switches=switches, salt=label or "", horizons=horizons
+            graph,
+            factory,
+            reuse=reuse,
+            switches=switches,
+            salt=label or "",
+            horizons=horizons,
+            end_to_end=end_to_end,
         )
         return dataclasses.replace(job, name=name)
 

@@ -28,6 +28,7 @@ from refine.attempts import AcceptedStep, Attempt, Trial
 from refine.explore import ExploreConfig
 from refine.horizons import candidate_horizons, chain_horizons
 from refine.learn import LearnResult, edge_seed
+from refine.learn.measure import measured
 from refine.learn.plan import Switch, candidate_switch, chain_switches
 from refine.parallel import Executor, Job, JobFailed, SerialExecutor
 from refine.procedures import Candidate, CannotRefine, Outcome, Params, candidates
@@ -186,6 +187,8 @@ class RefinementRun:
                 info[key] = cand.details[key]
         self.chain.add(cand.graph, cand.witness, trial.report, info)
         self.result = trial.result
+        if isinstance(self.result, LearnResult):  # its end-to-end runs, left out in training
+            self.result = measured(self.result, self.factory)
         self.steps.append(step)
         report(self.log, f"after step {step.index}", self.result)
         self.hooks.on_accept(self, step)
@@ -339,7 +342,14 @@ class RefinementRun:
         def kw(p: _Pending) -> dict[str, Any]:
             sw = [*chain_switches(self.chain.steps), *candidate_switch(p.cand)]
             hz = {**chain_horizons(self.chain.steps), **candidate_horizons(p.cand)}
-            return {"reuse": reuse(p), "label": p.label, "switches": sw, "horizons": hz}
+            # a candidate's end-to-end runs wait until it is accepted (refine)
+            return {
+                "reuse": reuse(p),
+                "label": p.label,
+                "switches": sw,
+                "horizons": hz,
+                "end_to_end": False,
+            }
 
         if self.executor is None or isinstance(self.executor, SerialExecutor):
             return [self.learner.learn(p.cand.graph, self.factory, **kw(p)) for p in todo]
@@ -365,8 +375,7 @@ class RefinementRun:
             att.timesteps = res.total_timesteps
             att.seconds = att.verify_seconds + res.total_seconds
             self.log(
-                f"  {cand.procedure}: route success {att.p_after:.3f} (was {att.p_before:.3f}), "
-                f"end-to-end {res.end_to_end_p:.3f}"
+                f"  {cand.procedure}: route success {att.p_after:.3f} (was {att.p_before:.3f})"
             )
         self.hooks.on_attempt(self, att)
         if isinstance(res, JobFailed) or res is None:

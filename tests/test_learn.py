@@ -29,6 +29,7 @@ from refine.learn import (
     target_point,
     wilson_interval,
 )
+from refine.learn.measure import measured
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey, satisfies
 from spectrl.regions import Region
@@ -169,6 +170,28 @@ def test_learner_end_to_end(
     assert {f"{a}-to-{b}" for a, b in res.rollouts} | {"learner"} <= runs
     summary = res.summary()
     assert summary["total_timesteps"] == res.total_timesteps
+
+
+def test_end_to_end_runs_left_out_then_measured_are_the_ones_the_call_makes(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
+) -> None:
+    g, f = nine
+    # a short edge inside the first room: sampled actions reach it at a tiny budget, so there
+    # is a plan, and the end-to-end runs draw their actions (the same draws, or they differ)
+    V = {"START": g.vertices["START"], "NEAR": Region.box([0.5, 5.5], [7.5, 7.5])}
+    sub = g.replace(vertices=V, edges={("START", "NEAR"): Region.universe(2)}, finals=["NEAR"])
+    cfg = tiny_config(deterministic=False, seed=2, edge_horizon=40, edge_timesteps=1024)
+    learner = get_learner("dirl", cfg)
+    inline = learner.learn(sub, f)
+    later = learner.learn(sub, f, end_to_end=False)
+    assert inline.end_to_end is not None and later.end_to_end is None
+    assert later.eval_steps < inline.eval_steps
+    done = measured(later, f)
+    assert done.end_to_end is not None and done.eval_steps == inline.eval_steps
+    assert np.array_equal(done.end_to_end.satisfied, inline.end_to_end.satisfied)
+    for x, y in zip(done.end_to_end.trajectories, inline.end_to_end.trajectories, strict=True):
+        assert np.array_equal(x, y)
+    assert measured(done, f) is done and measured(inline, f) is inline
 
 
 def test_same_seed_same_result(nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory]) -> None:

@@ -62,8 +62,10 @@ class FakeLearner:
 
     def __init__(self, outcome: Any) -> None:
         self.outcome = outcome
+        self.calls: list[dict[str, Any]] = []
 
     def learn(self, graph: AbstractGraph, factory: object, **kw: Any) -> Any:
+        self.calls.append(kw)
         return self.outcome(graph)
 
 
@@ -115,6 +117,8 @@ def test_an_unsound_candidate_is_rejected_and_never_trained(
     assert second.verified and second.accepted
     assert len(out.chain.steps) == 1 and out.chain.current.vertices["GOAL"] == V2["GOAL"]
     assert any("REJECTED by verification" in line for line in logs)
+    # the coarse graph is measured end to end as it is learned, a candidate once accepted
+    assert [kw.get("end_to_end", True) for kw in fake.calls] == [True, False]
 
 
 def test_a_candidate_that_does_not_help_is_not_accepted(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -41,6 +41,7 @@ class Learner(ABC):
         switches: Sequence[Switch] = (),
         salt: str = "",
         horizons: Mapping[EdgeKey, int] | None = None,
+        end_to_end: bool = True,
     ) -> LearnResult:
         """Learn edge policies for ``graph``. ``reuse``: already trained policies for some
         edges, which are re-evaluated from the new start distributions but not trained.
@@ -51,7 +52,9 @@ class Learner(ABC):
         vertex's runs (:mod:`refine.learn.plan`; those no longer in ``graph`` are ignored).
         ``salt``: new training seeds for this call (a refinement step that retrains an edge
         gives it a fresh attempt, not the same seeds that trained it before). ``horizons``:
-        edges with fewer steps than the environment's horizon (RouteRefine's hops)."""
+        edges with fewer steps than the environment's horizon (RouteRefine's hops).
+        ``end_to_end=False``: leave the plan's end-to-end runs to
+        :func:`~refine.learn.measure.measured` (a candidate that may not be accepted)."""
         cfg = self.config if seed is None else self.config.replace(seed=seed)
         if salt:
             cfg = cfg.replace(salt=salt)
@@ -65,6 +68,7 @@ class Learner(ABC):
         session = Session(self.name, graph, factory, cfg, switches, horizons)
         session.on_edge = on_edge
         session.executor = executor
+        session.measure_path = end_to_end
         self._run(session, dict(reuse or {}))
         return session.result()
 
@@ -78,6 +82,7 @@ class Learner(ABC):
         switches: Sequence[Switch] = (),
         salt: str = "",
         horizons: Mapping[EdgeKey, int] | None = None,
+        end_to_end: bool = True,
     ) -> Job[LearnResult]:
         """This learn call as a job for :mod:`refine.parallel` (a worker process or a Ray
         task), with no progress bar: workers share one terminal. It gives what :meth:`learn`
@@ -94,6 +99,7 @@ class Learner(ABC):
                 "switches": tuple(switches),
                 "salt": salt,
                 "horizons": dict(horizons or {}),
+                "end_to_end": end_to_end,
             },
         )
 
@@ -111,6 +117,7 @@ def learn_in_job(
     switches: Sequence[Switch] = (),
     salt: str = "",
     horizons: Mapping[EdgeKey, int] | None = None,
+    end_to_end: bool = True,
 ) -> LearnResult:
     """What a :meth:`Learner.job` runs, wherever it runs."""
     return learner.learn(
@@ -121,4 +128,5 @@ def learn_in_job(
         switches=switches,
         salt=salt,
         horizons=horizons,
+        end_to_end=end_to_end,
     )

@@ -59,6 +59,10 @@ class LearnResult:
     #: the share of its vertex's start states each chain takes
     plan: Plan | None = None
     shares: dict[str, FloatArray] = field(default_factory=dict)
+    #: per edge of the plan, its target point and horizon: what its end-to-end runs need
+    #: (:func:`refine.learn.measure.measured`, when the learn call left them out)
+    points: dict[EdgeKey, FloatArray] = field(default_factory=dict)
+    horizons: dict[EdgeKey, int] = field(default_factory=dict)
 
     @property
     def estimates(self) -> dict[EdgeKey, float]:

@@ -27,7 +27,8 @@ from refine.learn.callbacks import (
 )
 from refine.learn.config import LearnConfig
 from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
-from refine.learn.path import PathRollouts, run_path
+from refine.learn.measure import path_runs
+from refine.learn.path import PathRollouts
 from refine.learn.plan import Plan, Switch, best_plan, live_switches, plan_value
 from refine.learn.policy import EdgePolicy, edge_tag
 from refine.learn.ppo import set_threads
@@ -106,6 +107,8 @@ class Session:
         self.executor: Executor | None = None
         #: edges trained by jobs, waiting for final_eval to book them
         self.done: dict[EdgeKey, TrainedEdge] = {}
+        #: roll the plan out end to end in :meth:`result` (else :func:`measure.measured` can)
+        self.measure_path = True
 
     # ------------------------------------------------------------------ starts
     def set_starts(
@@ -379,21 +382,10 @@ class Session:
         return self._writers[name]
 
     # ------------------------------------------------------------------ result
-    def _end_to_end(self, plan: Plan) -> PathRollouts:
-        e2e = run_path(
-            self.factory,
-            self.graph,
-            plan,
-            self.policies,
-            {e: self.task(e).target_point for e in plan.edges},
-            self.config.n_path_eval,
-            edge_seed(self.config.seed, ("", ""), "path"),
-            {e: self.horizon_of(e) for e in plan.edges},
-            self.config.deterministic,
-            self.config.unstick,
-        )
-        self.eval_steps += sum(len(t) - 1 for t in e2e.trajectories)
-        return e2e
+    def _path_setup(self, plan: Plan) -> tuple[dict[EdgeKey, FloatArray], dict[EdgeKey, int]]:
+        """The plan's target points and horizons: what its end-to-end runs need."""
+        points = {e: self.task(e).target_point for e in plan.edges}
+        return points, {e: self.horizon_of(e) for e in plan.edges}
 
     def result(self) -> LearnResult:
         est = {e: r.p_hat for e, r in self.rollouts.items()}
@@ -407,13 +399,17 @@ class Session:
             plan = None if path is None else Plan.linear(self.graph, path)
         ci = (0.0, 0.0)
         e2e: PathRollouts | None = None
+        points, horizons = self._path_setup(plan) if plan is not None else ({}, {})
         if plan is not None:
             # the plan's value with every edge at its lower, then its upper Wilson bound
             lo = {e: r.ci95()[0] for e, r in self.rollouts.items()}
             hi = {e: r.ci95()[1] for e, r in self.rollouts.items()}
             ci = (plan_value(plan, lo, shares), plan_value(plan, hi, shares))
-            if self.config.n_path_eval > 0:
-                e2e = self._end_to_end(plan)
+            if self.config.n_path_eval > 0 and self.measure_path:
+                e2e = path_runs(
+                    self.factory, self.graph, plan, self.policies, points, horizons, self.config
+                )
+                self.eval_steps += sum(len(t) - 1 for t in e2e.trajectories)
         if self._tb:
             w = self.writer("learner")
             if e2e is not None:
@@ -446,4 +442,6 @@ class Session:
             list(self.history),
             plan=plan,
             shares=shares,
+            points=points,
+            horizons=horizons,
         )
