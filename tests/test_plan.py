@@ -88,6 +88,26 @@ def test_a_switch_follows_a_later_refinement_of_its_chains() -> None:
     assert live_switches(cut, [sw]) == {}
 
 
+def test_a_switch_follows_a_pastrefine_split_of_a_chain_vertex() -> None:
+    g, sw = _diamond()
+    U = Region.universe(2)
+    # PastRefine on A -> T: a copy A* of A (its good start states) takes the edge over, with
+    # the edges into A copied; A keeps its other edges (none here)
+    V = {**g.vertices, "A*": _box(1, 5, 1.5, 6)}
+    E = {k: r for k, r in g.edges.items() if k != ("A", "T")}
+    E |= {("S", "A*"): U, ("A*", "T"): U}
+    split = AbstractGraph(2, V, E, "S", frozenset({"T"}))
+    live = live_switches(split, [sw])["S"]
+    assert live.chains == (("S", "A*", "T"), ("S", "B", "T")) and live.holds(split)
+    # deeper in a chain: S -> B -> C -> T with C split into C*
+    V2 = {**g.vertices, "C": _box(6, 6, 7, 7), "C*": _box(6, 6, 6.5, 7)}
+    E2 = {k: r for k, r in g.edges.items() if k != ("B", "T")}
+    E2 |= {("B", "C"): U, ("B", "C*"): U, ("C*", "T"): U}
+    deep = Switch("S", (("S", "A", "T"), ("S", "B", "C", "T")), sw.anchors)
+    live = live_switches(AbstractGraph(2, V2, E2, "S", frozenset({"T"})), [deep])["S"]
+    assert live.chains == (("S", "A", "T"), ("S", "B", "C*", "T"))
+
+
 def test_the_best_plan_takes_the_switch_only_when_its_shares_make_it_better() -> None:
     g, sw = _diamond()
     est = {("S", "A"): 0.9, ("A", "T"): 1.0, ("S", "B"): 0.8, ("B", "T"): 0.5, ("S", "T"): 0.6}

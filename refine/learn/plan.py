@@ -88,8 +88,11 @@ class Switch:
         """This switch on ``graph``, where a later step may have refined a chain's edge
         ``x → y`` into ``x → w₁ → … → y``: the edge is replaced by the shortest path of
         ``graph`` from ``x`` to ``y`` through vertices on no chain, the anchors kept (the
-        groups are the same start states). ``None`` if a chain's vertex is gone, no such path
-        exists or two chains would share their first edge."""
+        groups are the same start states). Where ``x`` has no way to ``y`` left (PastRefine
+        moved ``x → y`` to a copy ``x*`` of ``x``, entered from ``x``'s predecessors), the
+        chain goes through a vertex on no chain between ``x``'s predecessor and ``y``.
+        ``None`` if a chain's vertex is gone, no such path exists or two chains would share
+        their first edge."""
         if self.at not in graph.vertices or self.dim != graph.dim:
             return None
         if self.holds(graph):
@@ -100,6 +103,14 @@ class Switch:
             out = [c[0]]
             for x, y in pairwise(c):
                 hop = [y] if (x, y) in graph.edges else _detour(graph, x, y, on)
+                if hop is None and len(out) > 1:  # through a copy of x, from x's predecessor
+                    copies = [
+                        v
+                        for v in sorted(graph.successors(out[-2]))
+                        if v not in on and (v, y) in graph.edges
+                    ]
+                    hop = [copies[0], y] if copies else None
+                    out.pop()
                 if hop is None:
                     return None
                 out += hop
