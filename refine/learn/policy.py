@@ -48,10 +48,10 @@ def _plain(pol: Any) -> bool:
 def _gaussian_action(
     pol: ActorCriticPolicy, obs: torch.Tensor, deterministic: bool
 ) -> torch.Tensor:
-    """SB3's ``_predict`` for a diagonal Gaussian without building the distribution, whose
-    argument checks were most of a long path's rollout: the mean, or ``Normal(mean,
-    std).rsample()`` as torch draws it (one ``normal_`` of the batch's shape), the same
-    numbers from the same generator."""
+    """SB3's ``_predict`` for a diagonal Gaussian without building the distribution (its
+    construction and checks were about a sixth of a long path's rollout): the mean, or
+    ``Normal(mean, std).rsample()`` as torch draws it (one ``normal_`` of the batch's shape),
+    the same numbers from the same generator."""
     features = BaseModel.extract_features(pol, obs, pol.pi_features_extractor)
     mean: torch.Tensor = pol.action_net(pol.mlp_extractor.forward_actor(features))
     if deterministic:
