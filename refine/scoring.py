@@ -67,11 +67,7 @@ def weak_edges(
     its edges come by what their repair would gain end to end
     (:func:`~refine.learn.plan.edge_gains`): a weak chain that
     few runs take waits for one that many take."""
-    weak = [
-        e
-        for e, ro in result.rollouts.items()
-        if ro.p_hat < threshold and (e not in done or changed(done[e], ro.p_hat))
-    ]
+    weak = _untried(result, threshold, done)
     plan = result.plan
     first = [e for e in (plan.edges if plan is not None else []) if e in weak]
     if plan is not None and plan.switches:  # a chain counts by the share of runs it takes
@@ -89,8 +85,7 @@ def stop_reason(result: LearnResult, threshold: float, done: Mapping[EdgeKey, fl
     if not below:
         return f"every learned edge reaches p = {threshold}"
     on = set(result.plan.edges) if result.plan is not None else set()
-    fresh = [e for e in below if e not in done or changed(done[e], result.rollouts[e].p_hat)]
-    off = [e for e in fresh if e not in on]
+    off = [e for e in _untried(result, threshold, done) if e not in on]
     if off:
         return (
             f"no weak edge left to refine: {len(off)} off the best plan could not beat its "
@@ -98,6 +93,17 @@ def stop_reason(result: LearnResult, threshold: float, done: Mapping[EdgeKey, fl
             "current estimates"
         )
     return "no weak edge left to refine: each was tried at its current estimate"
+
+
+def _untried(
+    result: LearnResult, threshold: float, done: Mapping[EdgeKey, float | None]
+) -> list[EdgeKey]:
+    """The edges below ``p`` not tried yet, or tried at another estimate than today's."""
+    return [
+        e
+        for e, ro in result.rollouts.items()
+        if ro.p_hat < threshold and (e not in done or changed(done[e], ro.p_hat))
+    ]
 
 
 def could_beat(result: LearnResult, e: EdgeKey) -> bool:
