@@ -155,7 +155,7 @@ class RefinementRun:
             if len(self.chain.steps) >= self.config.max_refinements:
                 self.stop_reason = f"reached --max-refinements = {self.config.max_refinements}"
                 break
-            weak = weak_edges(self.result, self.config.threshold, self.tried)
+            weak = weak_edges(self.result, self.config.threshold, self.tried, self._paper)
             if not weak:
                 p = self.config.threshold
                 self.stop_reason = stop_reason(self.result, p, self.tried)
@@ -163,6 +163,12 @@ class RefinementRun:
             self.refine(weak[0])
         self.log(self.stop_reason)
         return self
+
+    def _paper(self, e: EdgeKey) -> bool:
+        """Whether one of the paper's procedures has a candidate for ``e`` (before training)."""
+        g, ro = self.graph, self.result.rollouts[e]
+        outs = candidates(g, e, ro, self.config.params)
+        return any(isinstance(no_op(g, o), Candidate) for o in outs)
 
     def refine(self, e: EdgeKey) -> AcceptedStep | None:
         """Try the procedures on the weak edge ``e``; accept the chosen candidate, if any."""

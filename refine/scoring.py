@@ -5,7 +5,8 @@ over to a candidate's graph."""
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -58,7 +59,10 @@ def baseline(result: LearnResult, old: AbstractGraph, cand: Candidate) -> float:
 
 
 def weak_edges(
-    result: LearnResult, threshold: float, done: Mapping[EdgeKey, float | None]
+    result: LearnResult,
+    threshold: float,
+    done: Mapping[EdgeKey, float | None],
+    paper: Callable[[EdgeKey], bool] | None = None,
 ) -> list[EdgeKey]:
     """Learned edges below ``p`` that were not tried yet, or whose estimate has changed since
     they were tried (``done``: the estimate then, None if unknown): those on the best path
@@ -66,17 +70,38 @@ def weak_edges(
     path order (the edge that blocks a path is the one to repair). With switches on the plan,
     its edges come by what their repair would gain end to end
     (:func:`~refine.learn.plan.edge_gains`): a weak chain that
-    few runs take waits for one that many take."""
+    few runs take waits for one that many take. Among edges tied on that score, those that one
+    of the paper's procedures can refine (``paper``, e.g. an OrRefine through a learned branch)
+    come before those that only RouteRefine's exploration could."""
     weak = _untried(result, threshold, done)
     plan = result.plan
     first = [e for e in (plan.edges if plan is not None else []) if e in weak]
+
+    def score(e: EdgeKey) -> float:
+        return result.rollouts[e].p_hat
+
     if plan is not None and plan.switches:  # a chain counts by the share of runs it takes
         gain = edge_gains(plan, result.estimates, result.shares)
-        first.sort(key=lambda e: -gain[e])
+        first = _ordered(first, lambda e: -gain[e], paper)
     else:
-        first.sort(key=lambda e: result.rollouts[e].p_hat)  # stable: ties keep path order
+        first = _ordered(first, score, paper)  # stable: ties keep path order
     rest = [e for e in weak if e not in first and could_beat(result, e)]
-    return first + sorted(rest, key=lambda e: result.rollouts[e].p_hat)
+    return first + _ordered(rest, score, paper)
+
+
+def _ordered(
+    edges: list[EdgeKey],
+    key: Callable[[EdgeKey], float],
+    paper: Callable[[EdgeKey], bool] | None,
+) -> list[EdgeKey]:
+    """``edges`` by ``key``; within a tie, the edges ``paper`` accepts first (it is asked only
+    about tied edges: it makes the procedures' candidates)."""
+    out = sorted(edges, key=key)
+    if paper is None:
+        return out
+    tied = {k for k, n in Counter(key(e) for e in out).items() if n > 1}
+    rank = {e: 0 if key(e) not in tied or paper(e) else 1 for e in out}
+    return sorted(out, key=lambda e: (key(e), rank[e]))
 
 
 def stop_reason(result: LearnResult, threshold: float, done: Mapping[EdgeKey, float | None]) -> str:

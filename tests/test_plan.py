@@ -380,3 +380,19 @@ def test_an_off_path_edge_is_refined_only_if_its_repair_could_beat_the_best_path
     # every edge at p: nothing to say but that
     res = _scored(g, dict.fromkeys(est, 0.995))
     assert stop_reason(res, 0.99, {}) == "every learned edge reaches p = 0.99"  # type: ignore[arg-type]
+
+
+def test_ties_go_first_to_the_edges_a_paper_procedure_can_refine() -> None:
+    g, _ = _diamond()
+    est = {("S", "A"): 1.0, ("A", "T"): 0.0, ("S", "B"): 0.0, ("B", "T"): 1.0, ("S", "T"): 0.2}
+    res = _scored(g, est)
+    asked: list[tuple[str, str]] = []
+
+    def paper(e: tuple[str, str]) -> bool:
+        asked.append(e)
+        return e == ("S", "B")
+
+    # S -> T is the best path (0.2); the two blocked branches tie at 0 off it
+    assert weak_edges(res, 0.99, {}) == [("S", "T"), ("A", "T"), ("S", "B")]  # type: ignore[arg-type]
+    assert weak_edges(res, 0.99, {}, paper) == [("S", "T"), ("S", "B"), ("A", "T")]  # type: ignore[arg-type]
+    assert sorted(asked) == [("A", "T"), ("S", "B")]  # an edge with no tie is not asked about

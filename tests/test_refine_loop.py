@@ -260,3 +260,22 @@ def test_an_accepted_branch_step_records_its_switch_and_later_learning_gets_it(
     want = {(u, v): h for u, v, h in hz}
     assert horizons[0] == {} and horizons[-1] == want
     assert chain_horizons(run.chain.steps) == want
+
+
+def test_of_tied_weak_edges_one_a_paper_procedure_can_refine_comes_first() -> None:
+    # or9's shape: both branches blocked at 0; only M1 -> G has an OrRefine (through M2, whose
+    # edge into G is learned), S -> M2 only RouteRefine's exploration, so M1 -> G is tried first
+    box = Region.box
+    V = {"S": box([0, 0], [1, 1]), "M1": box([4, 0], [5, 1])}
+    V |= {"M2": box([0, 4], [1, 5]), "G": box([4, 4], [5, 5])}
+    pairs = [("S", "M1"), ("S", "M2"), ("M1", "G"), ("M2", "G")]
+    g = AbstractGraph(2, V, {e: Region.universe(2) for e in pairs}, "S", {"G"})
+    p = {("S", "M1"): 1.0, ("S", "M2"): 0.0, ("M1", "G"): 0.0, ("M2", "G"): 1.0}
+
+    def fake_learn(graph: AbstractGraph) -> FakeResult:
+        return FakeResult(graph, {e: FakeRollouts(p.get(e, 0.0)) for e in graph.edges})
+
+    cfg = RefineConfig(max_refinements=1, explore=None)
+    out = autospec(g, object(), FakeLearner(fake_learn), cfg, lambda s: None)  # type: ignore[arg-type]
+    assert list(out.tried)[:2] == [("M1", "G"), ("S", "M2")]
+    assert out.attempts[0].procedure == "or_refine" and out.attempts[0].edge == ("M1", "G")
