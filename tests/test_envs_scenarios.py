@@ -154,9 +154,16 @@ def test_or9_direct_route_blocked() -> None:
     # path has a direct route and the coarse spec's end-to-end success is ~0
     assert abs(s[0] - m2[0]) + abs(s[1] - m2[1]) == 1 and m2 not in lay.neighbors(s)
     assert lay.room_of(lay.start_point) == s
-    gr = grid_reach(lay, [centre(sc.region("MID1")[0])])
-    steps = gr.dist[gr.cells([centre(sc.region("GOAL")[0])])][0]
-    assert steps * gr.h >= 1.9 * 10  # geodesic (each step >= h) ~2x the straight line
+
+    def detour(a: str, b: str) -> float:  # the grid geodesic over the straight line
+        ca, cb = centre(sc.region(a)[0]), centre(sc.region(b)[0])
+        gr = grid_reach(lay, [ca])
+        return float(gr.dist[gr.cells([cb])][0] * gr.h / np.linalg.norm(ca - cb))
+
+    assert detour("MID1", "GOAL") >= 1.6 and detour("START", "MID2") >= 1.6  # U-turns
+    # the legs of the path OrRefine makes lead through their doors, no detour (with centred
+    # doors START -> MID1 and MID2 -> GOAL ended in a corner: 1.10 and 1.03)
+    assert max(detour("START", "MID1"), detour("MID1", "MID2"), detour("MID2", "GOAL")) <= 1.0
 
 
 def test_dirl_avoid_center_is_correct() -> None:

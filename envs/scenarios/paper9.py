@@ -125,7 +125,11 @@ def past9() -> Scenario:
 def or9() -> Scenario:
     """OrRefine: (MID1; GOAL) or (MID2; GOAL) where MID1 -> GOAL has no direct route and START
     -> MID2 has no direct route either: both walls are solid and every way round is a U-turn
-    that passes through the other MID room."""
+    that passes through the other MID room. The legs OrRefine builds (MID1 -> MID2 and MID2 ->
+    GOAL) and START -> MID1 are not U-turns: their doors sit at the wall ends that the straight
+    line to the target runs into, so distance shaping leads through them (with centred doors the
+    line ends in a corner, and MID2 -> GOAL learned 3% at 40k timesteps, no better than the
+    U-turn OrRefine is meant to replace)."""
     edges = [
         ((2, 0), (1, 0)),
         ((1, 0), (1, 1)),
@@ -136,7 +140,13 @@ def or9() -> Scenario:
         ((0, 0), (0, 1)),
         ((0, 1), (0, 2)),
     ]
-    base = grid_layout(3, 3, edges=edges, horizon=150, name="or9")
+    doors = {
+        ((2, 0), (1, 0)): Door(5.0, 8.0),
+        ((1, 0), (1, 1)): Door(5.0, 8.0),
+        ((2, 1), (2, 2)): Door(0.0, 3.0),
+        ((2, 2), (1, 2)): Door(0.0, 3.0),
+    }
+    base = grid_layout(3, 3, edges=edges, doors=doors, horizon=150, name="or9")
     layout = _start_at(_with_target(base, _box("or9.toml", "GOAL")), _box("or9.toml", "START"))
     return Scenario.from_spec_files(
         "or9",
