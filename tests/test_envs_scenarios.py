@@ -139,6 +139,12 @@ def test_past9_mid_contains_dead_end() -> None:
     assert xs_ok.max() < xs_bad.min()
     # GOAL is one door above the viable room: once MID is split, MID* -> GOAL is easy
     assert sc.rooms_of("GOAL")[0] in lay.neighbors(sc.facts["viable_room"])
+    # a START box right under each door into MID: the trap is the nearest MID room to one
+    left, right = sc.facts["start_rooms"]
+    assert sorted(sc.rooms_of("START")) == [left, right]
+    assert set(lay.neighbors(left)) >= {sc.facts["viable_room"], right}
+    assert sc.facts["trap_room"] in lay.neighbors(right)
+    assert right not in lay.neighbors(sc.facts["trap_room"])  # one way
 
 
 def test_or9_direct_route_blocked() -> None:

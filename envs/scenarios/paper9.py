@@ -102,12 +102,20 @@ def add9() -> Scenario:
 
 def past9() -> Scenario:
     """PastRefine: MID spans rooms (0,1) and (1,1); (1,1) is a one-way trap with no way to
-    GOAL, which sits right above the viable room (0,1)."""
+    GOAL, which sits right above the viable room (0,1). START is two boxes, one under the door
+    into each MID room, so about half of START -> MID's runs end in the trap whatever the seed
+    (from one START box in (0,0) the way into (0,1) was the short one and the trap a small
+    share of MID -> GOAL's failures). The doors out of (0,0) sit at the wall ends nearest
+    the viable room, so the way there from either box needs no turn away from it."""
     base = grid_layout(
         3,
         3,
         closed=[((0, 1), (1, 1)), ((1, 1), (2, 1)), ((1, 1), (1, 2))],
-        doors={((1, 0), (1, 1)): Door(direction=+1)},  # one-way into (1,1)
+        doors={
+            ((1, 0), (1, 1)): Door(direction=+1),  # one-way into (1,1)
+            ((0, 0), (1, 0)): Door(5.0, 8.0),
+            ((0, 0), (0, 1)): Door(5.0, 8.0),
+        },
         horizon=150,
         name="past9",
     )
@@ -118,18 +126,14 @@ def past9() -> Scenario:
         {"main": "past9.toml"},
         failure_mode="runs that reach MID in room (1,1) can never reach GOAL",
         refinement="PastRefine: split MID by a hyperplane (x <= 9) into its viable part",
-        facts={"trap_room": (1, 1), "viable_room": (0, 1)},
+        facts={"trap_room": (1, 1), "viable_room": (0, 1), "start_rooms": [(0, 0), (1, 0)]},
     )
 
 
 def or9() -> Scenario:
     """OrRefine: (MID1; GOAL) or (MID2; GOAL) where MID1 -> GOAL has no direct route and START
     -> MID2 has no direct route either: both walls are solid and every way round is a U-turn
-    that passes through the other MID room. The legs OrRefine builds (MID1 -> MID2 and MID2 ->
-    GOAL) and START -> MID1 are not U-turns: their doors sit at the wall ends that the straight
-    line to the target runs into, so distance shaping leads through them (with centred doors the
-    line ends in a corner, and MID2 -> GOAL learned 3% at 40k timesteps, no better than the
-    U-turn OrRefine is meant to replace)."""
+    that passes through the other MID room."""
     edges = [
         ((2, 0), (1, 0)),
         ((1, 0), (1, 1)),
@@ -140,6 +144,7 @@ def or9() -> Scenario:
         ((0, 0), (0, 1)),
         ((0, 1), (0, 2)),
     ]
+    # doors at the wall ends that the straight lines START -> MID1 and MID2 -> GOAL run into
     doors = {
         ((2, 0), (1, 0)): Door(5.0, 8.0),
         ((1, 0), (1, 1)): Door(5.0, 8.0),
