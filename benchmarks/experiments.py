@@ -10,6 +10,9 @@
 Options: ``--seeds 0-4``, ``--layouts 0-4`` (random100), ``--budgets 80000,100000,120000``
 (timesteps per edge; a run is trained from scratch at each budget, as the paper's curves),
 ``--n-eval`` (paper: 1000), ``--max-refinements``, ``--quick`` (tiny budgets, for the tests).
+A run starts from its scenario's recommended options (``refine.config.RECOMMENDED``; random100:
+``--branches 4 --unstick 5 --unstick-steps 5 --max-refinements 20``), the flags given on top
+(``--quick``: RunConfig's defaults).
 Each run is one ``refine.app.run_target`` call: DiRL (or LSTS) learns the coarse spec, then
 the verified refinement loop runs (``--baseline``: no refinement, the learner alone). Per run
 the JSON row has the initial and final product of edge estimates along the best path and the
@@ -130,7 +133,9 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     seeds = _range(args.seeds)
     budgets = [int(b) for b in args.budgets.split(",")]
     runs: list[tuple[str, dict[str, Any], dict[str, Any]]] = []
-    base = {"n_eval": args.n_eval, "max_refinements": args.max_refinements}
+    base: dict[str, Any] = {"n_eval": args.n_eval}
+    if args.max_refinements is not None:
+        base["max_refinements"] = args.max_refinements
     # a stop is confirmed with as many rollouts as an estimate has
     base["confirm"] = args.n_eval if args.confirm is None else args.confirm
     opts = ("restarts", "stop_at", "unstick", "unstick_steps", "branches", "hop_horizon")
@@ -200,7 +205,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--budgets", default="80000,100000,120000")
     ap.add_argument("--learner", default="dirl", choices=("dirl", "lsts"))
     ap.add_argument("--n-eval", type=int, default=1000)
-    ap.add_argument("--max-refinements", type=int, default=10)
+    ap.add_argument(
+        "--max-refinements",
+        type=int,
+        default=None,
+        help="most steps per run (default: the scenario's recommended, else 10)",
+    )
     ap.add_argument("--baseline", action="store_true", help="the learner alone, no refinement")
     ap.add_argument(
         "--restarts", type=int, default=None, help="retrain a weak edge from new seeds (RunConfig)"
@@ -243,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.quick:
         args.budgets, args.n_eval, args.max_refinements = "4096", 16, 1
-    from refine.config import RunConfig
+    from refine.config import RunConfig, recommended
     from refine.parallel import Job, JobFailed, get_executor
     from spectrl.atomic import atomic_write_text
 
@@ -268,7 +278,10 @@ def main(argv: list[str] | None = None) -> int:
     for target, over, tag in plan(args):
         if args.only and not any(o in target for o in args.only):
             continue
-        config = RunConfig(**over)
+        # the scenario's recommended options (refine.config.RECOMMENDED), the flags on top;
+        # --quick keeps RunConfig's defaults (random100's 4 chains per route: 4x the hops)
+        rec = {} if args.quick else recommended(target)
+        config = RunConfig(**({"max_refinements": 10} | rec | over))
         if _key(target, config.to_json()) in done:
             continue
         run_dir = args.runs / name / f"{Path(target).stem}-{len(doc['rows']) + len(todo)}"

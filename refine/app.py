@@ -278,6 +278,9 @@ def _announce(ctx: _Run, config: RunConfig) -> None:
         config.seed,
         ctx.run.path,
     )
+    note = config.recommended_note(ctx.book.target)
+    if note:
+        LOG.info(note)
     if b["per_edge_at_most"] != b["timesteps_option"]:
         LOG.info(
             "budget: PPO trains in whole updates of %d steps, so --timesteps %d gives each edge "

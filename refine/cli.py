@@ -154,7 +154,12 @@ def _run(args: argparse.Namespace, prog: str) -> int:
         from refine.run import read_options
 
         # --resume: the run's options, with what the user gave on top (the app refuses changes)
-        config = read_options(out)[1].replace(**given) if args.resume else RunConfig(**given)
+        # a new run starts from the scenario's recommended options (refine.config.RECOMMENDED)
+        config = (
+            read_options(out)[1].replace(**given)
+            if args.resume
+            else RunConfig.for_target(target, **given)
+        )
         bars = not (args.no_progress or args.quiet) and sys.stderr.isatty()
         console: Any = None if args.quiet else ConsoleHandler(sys.stdout, bars=bars)
         with attached(console) if console is not None else _nothing():

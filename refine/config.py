@@ -31,6 +31,29 @@ PLACEMENT = ("workers", "backend", "address")
 LEGACY = {"hop_horizon": 0.0, "hop_stop": 0.0}
 
 
+#: per scenario, the options its results in the README were measured with. The CLI starts a
+#: run of the scenario from them (an option given on the command line wins); the defaults
+#: of :class:`RunConfig` are for the small worlds, where a run takes minutes. random100: the
+#: paper's 80k timesteps per edge, RouteRefine's chains per group of start states and random
+#: actions for stuck runs (its 71-95-edge plans need them), 20 steps
+RECOMMENDED: dict[str, dict[str, Any]] = {
+    "random100": {
+        "timesteps": 80_000,
+        "n_eval": 1000,
+        "confirm": 1000,
+        "branches": 4,
+        "unstick": 5,
+        "unstick_steps": 5,
+        "max_refinements": 20,
+    },
+}
+
+
+def recommended(target: str | None) -> dict[str, Any]:
+    """The options :data:`RECOMMENDED` gives a scenario name (none for anything else)."""
+    return dict(RECOMMENDED.get(target or DEFAULT_SCENARIO, {}))
+
+
 def default_out(target: str, seed: int) -> Path:
     """``runs/<name>-seed<seed>``: a spec file's stem, or the scenario name or env id (with
     ``/`` replaced), as :func:`refine.app.resolve` names the target."""
@@ -165,6 +188,24 @@ class RunConfig:
     def layout_seed(self) -> int:
         return self.seed if self.layout < 0 else self.layout
 
+    @classmethod
+    def for_target(cls, target: str | None, **given: Any) -> RunConfig:
+        """The target's :func:`recommended` options with ``given`` on top."""
+        return cls(**(recommended(target) | given))
+
+    def recommended_note(self, target: str) -> str:
+        """For the run log: the target's recommended options and where this run departs from
+        them ('' when it has none)."""
+        rec = recommended(target)
+        if not rec:
+            return ""
+        other = [_flag(k, getattr(self, k)) for k, v in rec.items() if getattr(self, k) != v]
+        return (
+            f"options recommended for {target}: "
+            + " ".join(_flag(k, v) for k, v in rec.items())
+            + (f" (this run has {' '.join(other)})" if other else " (this run uses them)")
+        )
+
     def replace(self, **changes: Any) -> RunConfig:
         return dataclasses.replace(self, **changes)
 
@@ -188,6 +229,10 @@ class RunConfig:
             if not _is_a(v, want):
                 raise _error(f"{where}: {k} must be a {want.__name__}, got {v!r}")
         return cls(**{**LEGACY, **doc})
+
+
+def _flag(key: str, value: Any) -> str:
+    return f"--{key.replace('_', '-')} {value}"
 
 
 def _is_a(value: Any, want: type) -> bool:
