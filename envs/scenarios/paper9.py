@@ -105,8 +105,12 @@ def past9() -> Scenario:
     GOAL, which sits right above the viable room (0,1). START is two boxes, one under the door
     into each MID room, so about half of START -> MID's runs end in the trap whatever the seed
     (from one START box in (0,0) the way into (0,1) was the short one and the trap a small
-    share of MID -> GOAL's failures). The doors out of (0,0) sit at the wall ends nearest
-    the viable room, so the way there from either box needs no turn away from it."""
+    share of MID -> GOAL's failures). The doors out of room (0,0) sit at the wall ends nearest
+    each other: the right box's way to the viable room, once PastRefine has split MID, turns
+    nowhere away from it, and MID -> GOAL's runs enter the viable room right of GOAL's door, so
+    a pull up-left leads through it (entering under it, they were led past it: 0.017 on seed
+    0). The left box sits at the far left, off the line to the door into (1,0) (beside it, all
+    of seed 4's runs went right into the trap and nothing could refine MID -> GOAL)."""
     base = grid_layout(
         3,
         3,
@@ -119,7 +123,8 @@ def past9() -> Scenario:
         horizon=150,
         name="past9",
     )
-    layout = _with_target(base, _box("past9.toml", "GOAL"))
+    # the environment's own reset: the left box's centre (the toolkit samples all of START)
+    layout = _start_at(_with_target(base, _box("past9.toml", "GOAL")), _box("past9.toml", "START"))
     return Scenario.from_spec_files(
         "past9",
         layout,
