@@ -42,6 +42,8 @@ from spectrl.regions import Region
 Background = Callable[[Any], None]
 #: how many runs of the weak edge are drawn
 MAX_RUNS = 40
+#: past this many regions in the legend, the waypoints (``u~v...``) share one entry
+LEGEND_REGIONS = 12
 
 
 def hull_points(
@@ -142,6 +144,7 @@ def plot_refinement(
         axes[1].plot(Z[:, 0], Z[:, 1], "-", color="black", lw=0.5, alpha=0.5, zorder=6)
     axes[1].set_title(f"after: {procedure or 'refined'}", fontsize=FONT + 1)
     fig.suptitle(title, fontsize=FONT + 2)
+    handles = fold_waypoints(handles)
     fig.legend(
         handles=list(handles.values()),
         loc="lower center",
@@ -174,6 +177,24 @@ def _regions(
             handles[key] = Patch(fc=cmap[name], alpha=0.45, ec=cmap[name], label=f"β({name})")
     if highlight:
         handles["changed"] = Patch(fc="none", ec="black", lw=2.6, label="refined region")
+
+
+def fold_waypoints(handles: dict[str, Any], most: int = LEGEND_REGIONS) -> dict[str, Any]:
+    """The legend's handles with the waypoint regions (names with ``~``, made by AddRefine and
+    RouteRefine) folded into one entry once there are more than ``most`` regions: a chain of
+    fifty hops would otherwise fill the figure with its legend."""
+    regions = [k for k in handles if k.startswith("region ")]
+    points = [k for k in regions if "~" in k]
+    if len(regions) <= most or not points:
+        return handles
+    folded = Patch(fc="0.75", alpha=0.45, ec="0.4", label=f"{len(points)} waypoint regions (u~v…)")
+    out: dict[str, Any] = {}
+    for k, h in handles.items():
+        if k not in points:
+            out[k] = h
+        elif "waypoints" not in out:  # where the first waypoint was
+            out["waypoints"] = folded
+    return out
 
 
 def _unsafe(
