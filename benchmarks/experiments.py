@@ -5,7 +5,8 @@
     python benchmarks/experiments.py random100  # randomized 100 rooms, layouts = generator seeds
     python benchmarks/experiments.py panda      # the Panda arm behind an invisible wall
     python benchmarks/experiments.py dirl       # DiRL's own 9/16-rooms specs, 150 and 21 steps
-    python benchmarks/experiments.py table      # the README table from the JSON files
+    python benchmarks/experiments.py table      # the README tables: where each scenario stands
+    python benchmarks/experiments.py table --all  # ... and every row, oldest first
 
 Options: ``--seeds 0-4``, ``--layouts 0-4`` (random100), ``--budgets 80000,100000,120000``
 (timesteps per edge; a run is trained from scratch at each budget, as the paper's curves),
@@ -231,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         "--confirm", type=int, default=None, help="rollouts confirming a stop (default: --n-eval)"
     )
     ap.add_argument("--quick", action="store_true", help="tiny budgets (tests)")
+    ap.add_argument("--all", action="store_true", help="table: every row, oldest first")
     ap.add_argument("--only", nargs="*", default=None, help="only these targets (nine, dirl)")
     ap.add_argument(
         "--collect",
@@ -249,7 +251,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--address", default="", help="a Ray cluster to join (with --backend ray)")
     args = ap.parse_args(argv)
     if args.experiment == "table":
-        print(table())
+        import standing
+
+        print(standing.history() if args.all else standing.standing())
         return 0
     if args.quick:
         args.budgets, args.n_eval, args.max_refinements = "4096", 16, 1
@@ -338,10 +342,6 @@ def _plot(doc: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def _fmt(e: dict[str, Any]) -> str:
-    return f"{e['end_to_end']:.3f}" if e.get("measured") else "not measured"
-
-
 def collect(run_dir: Path) -> dict[str, Any]:
     """The row of a run that did not finish (stopped at a time limit), from its last
     checkpoint's summary.json: the estimates after the last accepted step."""
@@ -367,47 +367,6 @@ def collect(run_dir: Path) -> dict[str, Any]:
         "edges_after": summary["final"]["edges"],
         "run_dir": str(run_dir),
     }
-
-
-def table() -> str:
-    from refine.config import RunConfig
-
-    lines = [
-        "| experiment | run | end-to-end before → after | product after | accepted | s |",
-        "|---|---|---|---|---|---|",
-    ]
-    for f in sorted(RESULTS.glob("experiments_*.json")):
-        doc = json.loads(f.read_text())
-        for r in doc["rows"]:
-            a, b = r["initial"], r["final"]
-            run = f"{Path(r['target']).stem} seed {r['config']['seed']}"
-            if r["config"].get("layout", -1) >= 0:
-                run += f" layout {r['config']['layout']}"
-            if r.get("finished") is False:
-                run += f" (stopped after {len(r['accepted'])} steps)"
-            if r.get("commit"):
-                run += f", code {r['commit']}"
-            if r["config"].get("max_refinements", 10) != 10:
-                run += f", --max-refinements {r['config']['max_refinements']}"
-            if r["config"].get("workers", 1) > 1:
-                run += f", {r['config']['workers']} workers"
-            if r["config"].get("restarts", 0) > 0:
-                run += f", --restarts {r['config']['restarts']}"
-            if r["config"].get("unstick", 0) > 0:
-                steps = r["config"].get("unstick_steps", RunConfig.unstick_steps)
-                run += f", --unstick {r['config']['unstick']} --unstick-steps {steps}"
-            if r["config"].get("branches", 1) > 1:
-                run += f", --branches {r['config']['branches']}"
-            if r["config"].get("hop_horizon", 0) > 0:  # rows from before it had no cap
-                run += f", --hop-horizon {r['config']['hop_horizon']:g}"
-            if r["config"].get("hop_stop", 0) > 0:  # rows from before it stopped at --stop-at
-                run += f", --hop-stop {r['config']['hop_stop']:g}"
-            product = f"{b['product']:.3f}" if b.get("measured") else "-"
-            lines.append(
-                f"| {doc['experiment']} | {run} | {_fmt(a)} → {_fmt(b)} | {product} | "
-                f"{', '.join(r['accepted']) or '-'} | {r['seconds']:.0f} |"
-            )
-    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,58 @@
+"""The README's tables from the results files: the newest run of each seed stands for it."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import standing
+
+
+def _row(target: str, seed: int, after: float | None, accepted: list[str], **kw: object) -> dict:
+    final = {"measured": False, "note": "not measured: no path with positive estimates"}
+    if after is not None:
+        final = {
+            "measured": True,
+            "product": after,
+            "end_to_end": after,
+            "end_to_end_ci": [after - 0.01, after + 0.01],
+        }
+    return {
+        "target": target,
+        "config": {"seed": seed, "timesteps": 40000, **kw},
+        "initial": {"measured": False},
+        "final": final,
+        "accepted": accepted,
+        "timesteps": 123456,
+        "seconds": 10.0 * (seed + 1),
+        "intended": "or_refine",
+    }
+
+
+def test_standing_takes_the_newest_row_per_seed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    rows = [
+        _row("or9", 0, 0.5, ["route_refine"]),
+        _row("or9", 1, None, []),
+        _row("or9", 0, 0.9, ["or_refine"]),
+    ]  # seed 0 again, newer code
+    doc = {"experiment": "nine", "rows": rows}
+    (tmp_path / "experiments_nine.json").write_text(json.dumps(doc))
+    base = {"experiment": "nine_baseline", "rows": [_row("or9", 2, 0.1, [])]}
+    (tmp_path / "experiments_nine_baseline.json").write_text(json.dumps(base))
+    monkeypatch.setattr(standing, "RESULTS", tmp_path)
+    table = standing.standing().splitlines()
+    assert len(table) == 3  # header, rule, or9 (the baseline file is another experiment)
+    assert (
+        "| or9 | seed 0, seed 1 | 0.900, not measured | 0.450 (0.000) | or_refine: 1/2 |"
+        in table[2]
+    )
+    assert standing.PAPER["or9"] in table[2] and standing.GOAL["or9"] in table[2]
+    history = standing.history().splitlines()
+    assert len(history) == 2 + 4  # every row, oldest first
+    assert "not measured → 0.500 [0.490, 0.510]" in history[2] and "0.12 M" in history[2]
