@@ -88,7 +88,7 @@ def run_one(target: str, out: Path, config: Any, tag: dict[str, Any]) -> dict[st
 
     from refine.app import run_target
 
-    if out.exists():
+    if out.exists():  # an earlier try of this job (its worker lost); _run_dir names new ones
         shutil.rmtree(out)
     load0 = os.getloadavg()
     commit = _commit()
@@ -187,6 +187,25 @@ def _key(target: str, config: dict[str, Any]) -> str:
     # a row written before an option existed ran as RunConfig.from_json says (LEGACY)
     options = RunConfig.from_json(config).result_options()
     return json.dumps([target, options], sort_keys=True)
+
+
+def _run_dir(parent: Path, target: str, config: Any, taken: set[Path]) -> Path:
+    """``<spec>[-layout<L>]-<budget>k[-h<steps>]-seed<S>`` under ``parent``: named by what the
+    run is, and never one that exists (an earlier run's directory, e.g. a stopped one that was
+    collected, is kept; ``.2``, ``.3``, ... are added)."""
+    parts = [Path(target).stem]
+    if config.layout >= 0:
+        parts.append(f"layout{config.layout}")
+    parts.append(f"{config.timesteps // 1000}k")
+    if config.edge_horizon > 0:
+        parts.append(f"h{config.edge_horizon}")
+    parts.append(f"seed{config.seed}")
+    base = parent / "-".join(parts)
+    path, k = base, 1
+    while path.exists() or path in taken:
+        k += 1
+        path = base.with_name(f"{base.name}.{k}")
+    return path
 
 
 def _dirl_file(spec: str) -> str:
@@ -288,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
         config = RunConfig(**({"max_refinements": 10} | rec | over))
         if _key(target, config.to_json()) in done:
             continue
-        run_dir = args.runs / name / f"{Path(target).stem}-{len(doc['rows']) + len(todo)}"
+        run_dir = _run_dir(args.runs / name, target, config, {j.args[1] for j in todo})
         label = f"{Path(target).stem} {tag} seed {config.seed}"
         todo.append(Job(label, run_one, (target, run_dir, config, tag)))
 

@@ -56,3 +56,22 @@ def test_standing_takes_the_newest_row_per_seed(
     history = standing.history().splitlines()
     assert len(history) == 2 + 4  # every row, oldest first
     assert "not measured → 0.500 [0.490, 0.510]" in history[2] and "0.12 M" in history[2]
+
+
+def test_benchmark_run_directories_are_named_by_the_run_and_never_reused(tmp_path: Path) -> None:
+    import experiments
+
+    from refine.config import RunConfig
+
+    cfg = RunConfig(seed=3, layout=4, timesteps=80_000)
+    first = experiments._run_dir(tmp_path, "random100", cfg, set())
+    assert first.name == "random100-layout4-80k-seed3"
+    first.mkdir()  # an earlier run's directory (a collected, stopped run) is kept
+    again = experiments._run_dir(tmp_path, "random100", cfg, set())
+    assert again.name == "random100-layout4-80k-seed3.2"
+    third = experiments._run_dir(tmp_path, "random100", cfg, {again})
+    assert third.name == "random100-layout4-80k-seed3.3"
+    dirl = RunConfig(seed=0, edge_horizon=21)
+    assert experiments._run_dir(tmp_path, "x/dirl_9rooms_spec4.toml", dirl, set()).name == (
+        "dirl_9rooms_spec4-40k-h21-seed0"
+    )
