@@ -31,22 +31,22 @@ PLACEMENT = ("workers", "backend", "address")
 LEGACY = {"hop_horizon": 0.0, "hop_stop": 0.0}
 
 
+#: the options of the large worlds (random100's plans of 67-95 edges, hundred's of 45): the
+#: paper's 80k timesteps per edge and 1000 rollouts, RouteRefine's chains per group of start
+#: states, random actions for stuck runs, 20 steps
+LARGE: dict[str, Any] = {
+    "timesteps": 80_000,
+    "n_eval": 1000,
+    "confirm": 1000,
+    "branches": 4,
+    "unstick": 5,
+    "unstick_steps": 5,
+    "max_refinements": 20,
+}
 #: per scenario, the options its results in the README were measured with. The CLI starts a
 #: run of the scenario from them (an option given on the command line wins); the defaults
-#: of :class:`RunConfig` are for the small worlds, where a run takes minutes. random100: the
-#: paper's 80k timesteps per edge, RouteRefine's chains per group of start states and random
-#: actions for stuck runs (its 71-95-edge plans need them), 20 steps
-RECOMMENDED: dict[str, dict[str, Any]] = {
-    "random100": {
-        "timesteps": 80_000,
-        "n_eval": 1000,
-        "confirm": 1000,
-        "branches": 4,
-        "unstick": 5,
-        "unstick_steps": 5,
-        "max_refinements": 20,
-    },
-}
+#: of :class:`RunConfig` are for the small worlds, where a run takes minutes
+RECOMMENDED: dict[str, dict[str, Any]] = {"random100": LARGE, "hundred": LARGE}
 
 
 def recommended(target: str | None) -> dict[str, Any]:

@@ -28,6 +28,7 @@ def test_a_new_cli_run_starts_from_the_scenarios_recommended_options(
     assert main(["run", "reach9", "--quiet", "--out", str(tmp_path / "b")]) == 0
     assert seen[-1] == RunConfig()
     assert recommended("envs/specs/reach9.toml") == {} and recommended(None) == {}
+    assert recommended("hundred") == RECOMMENDED["random100"]  # both large worlds
 
 
 def test_the_run_log_says_where_a_run_departs_from_them() -> None:
