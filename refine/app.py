@@ -383,6 +383,11 @@ def _flag(name: str) -> str:
     return name.replace("_", "-")
 
 
+def _measured(entry: dict[str, Any]) -> str:
+    """A history entry's end-to-end success; without a path nothing was rolled out."""
+    return "not measured" if entry["best_path"] is None else f"{entry['end_to_end']:.3f}"
+
+
 def _finish(ctx: _Run, refinement: RefinementRun) -> None:
     chain, book = refinement.chain, ctx.book
     book.stop_reason = refinement.stop_reason
@@ -394,13 +399,13 @@ def _finish(ctx: _Run, refinement: RefinementRun) -> None:
     rejected = sum(not a["verified"] for a in summary["refinements_tried"])
     LOG.info(
         "done (stopped: %s): %d verified refinements accepted, %d candidates rejected by "
-        "verification; end-to-end success %.3f -> %.3f; %d PPO timesteps trained; certified "
+        "verification; end-to-end success %s -> %s; %d PPO timesteps trained; certified "
         "export re-checked (%d obligations): %s",
         refinement.stop_reason,
         len(chain.steps),
         rejected,
-        first["end_to_end"],
-        last["end_to_end"],
+        _measured(first),
+        _measured(last),
         summary["timesteps_trained"],
         n,
         ctx.run.path / "certified.json",

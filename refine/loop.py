@@ -401,9 +401,12 @@ class _Pending:
 
 
 def report(log: Log, when: str, r: LearnResult) -> None:
+    if not r.best_path:  # nothing was rolled out: no number, not 0.000 [0.000, 1.000]
+        log(f"[{when}] no path with positive estimates yet; end-to-end success not measured")
+        return
     lo, hi = r.end_to_end_ci
     plo, phi = r.product_ci
-    path = " -> ".join(r.best_path) if r.best_path else "none"
+    path = " -> ".join(r.best_path)
     for sw in r.plan.switches if r.plan else []:
         shares = ", ".join(f"{s:.2f}" for s in r.shares.get(sw.at, []))
         path += f" (at {sw.at}: {len(sw.chains)} chains by start state, shares {shares})"
