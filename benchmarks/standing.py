@@ -44,7 +44,8 @@ def rows() -> list[tuple[str, dict[str, Any]]]:
     out = []
     for f in sorted(RESULTS.glob("experiments_*.json")):
         doc = json.loads(f.read_text())
-        out += [(str(doc["experiment"]), r) for r in doc["rows"]]
+        # the file names the experiment: an older file may carry another's name inside
+        out += [(f.stem.removeprefix("experiments_"), r) for r in doc["rows"]]
     return out
 
 

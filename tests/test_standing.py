@@ -45,6 +45,8 @@ def test_standing_takes_the_newest_row_per_seed(
     (tmp_path / "experiments_nine.json").write_text(json.dumps(doc))
     base = {"experiment": "nine_baseline", "rows": [_row("or9", 2, 0.1, [])]}
     (tmp_path / "experiments_nine_baseline.json").write_text(json.dumps(base))
+    other = {"experiment": "nine", "rows": [_row("or9", 0, 0.2, [])]}  # named as another
+    (tmp_path / "experiments_nine_route.json").write_text(json.dumps(other))
     monkeypatch.setattr(standing, "RESULTS", tmp_path)
     table = standing.standing().splitlines()
     assert len(table) == 3  # header, rule, or9 (the baseline file is another experiment)
@@ -54,7 +56,7 @@ def test_standing_takes_the_newest_row_per_seed(
     )
     assert standing.PAPER["or9"] in table[2] and standing.GOAL["or9"] in table[2]
     history = standing.history().splitlines()
-    assert len(history) == 2 + 4  # every row, oldest first
+    assert len(history) == 2 + 5  # every row, oldest first
     assert "not measured → 0.500 [0.490, 0.510]" in history[2] and "0.12 M" in history[2]
 
 
