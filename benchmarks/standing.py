@@ -27,6 +27,7 @@ PAPER = {
     "hundred": "≈0 → ≈0.6",
     "random100": "≈0.2 → ≈0.6 (plateau ≈0.5), 390 ± 42 s on 6 cores",
 }
+DIRL_SPECS = (("9rooms", 3), ("9rooms", 4), ("9rooms", 5), ("16rooms", 3))
 #: the goal of issue 11, per scenario
 GOAL = {
     "reach9": "≥ 0.95 on 5/5 seeds",
@@ -36,6 +37,7 @@ GOAL = {
     "or9": "≥ 0.95 on 5/5 seeds",
     "hundred": "≥ 0.85",
     "random100": "mean ≥ 0.80 over 5 layouts, each ≥ 0.60, ≤ 390 s",
+    **{f"dirl_{w}_spec{k}": "≥ 0.95 on 5/5 seeds" for w, k in DIRL_SPECS},
 }
 
 
@@ -57,18 +59,19 @@ def latest(all_rows: list[tuple[str, dict[str, Any]]]) -> dict[str, list[dict[st
     """Per scenario (and budget, where a scenario ran at several), the newest row of each
     (seed, layout) of the AutoSpec runs with DiRL; the files named ``<name>_<variant>`` (the
     learner alone, LSTS, one chain) are other experiments."""
-    newest: dict[tuple[str, int, int, int], dict[str, Any]] = {}
+    newest: dict[tuple[str, int, int, int, int], dict[str, Any]] = {}
     for experiment, r in all_rows:
         if "_" not in experiment:
             c = r["config"]
-            key = (Path(r["target"]).stem, c["timesteps"], c["seed"], c.get("layout", -1))
-            newest[key] = r
+            target, h = Path(r["target"]).stem, c.get("edge_horizon", 0)
+            newest[(target, h, c["timesteps"], c["seed"], c.get("layout", -1))] = r
     budgets: dict[str, set[int]] = {}
-    for target, b, _s, _l in newest:
+    for target, _h, b, _s, _l in newest:
         budgets.setdefault(target, set()).add(b)
     out: dict[str, list[dict[str, Any]]] = {}
-    for (target, b, _s, _l), r in sorted(newest.items(), key=lambda kv: kv[0]):
+    for (target, h, b, _s, _l), r in sorted(newest.items(), key=lambda kv: kv[0]):
         name = target if len(budgets[target]) == 1 else f"{target} at {b // 1000}k"
+        name += f", {h} steps per edge" if h else ""
         out.setdefault(name, []).append(r)
     return out
 
@@ -94,10 +97,15 @@ def standing() -> str:
             f"| {target} | {runs} | {', '.join(fmt(r['final']) for r in rs)} "
             f"| {mean(vals):.3f} ({min(vals):.3f}) "
             f"| {f'{intended[0]}: {got}/{len(rs)}' if intended else '-'} "
-            f"| {seconds[len(seconds) // 2]:.0f} | {PAPER.get(target.split()[0], '-')} "
-            f"| {GOAL.get(target.split()[0], '-')} |"
+            f"| {seconds[len(seconds) // 2]:.0f} | {PAPER.get(_base(target), '-')} "
+            f"| {GOAL.get(_base(target), '-')} |"
         )
     return "\n".join(lines)
+
+
+def _base(name: str) -> str:
+    """The scenario of a standing row's name (``add9 at 80k``, ``dirl_9rooms_spec3, 21 ...``)."""
+    return name.split()[0].rstrip(",")
 
 
 def _options(r: dict[str, Any]) -> str:

@@ -77,3 +77,20 @@ def test_benchmark_run_directories_are_named_by_the_run_and_never_reused(tmp_pat
     assert experiments._run_dir(tmp_path, "x/dirl_9rooms_spec4.toml", dirl, set()).name == (
         "dirl_9rooms_spec4-40k-h21-seed0"
     )
+
+
+def test_a_run_at_another_horizon_stands_apart(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    spec = "envs/specs/dirl_9rooms_spec4.toml"
+    rows = [_row(spec, 0, 0.97, []), _row(spec, 0, 0.77, [], edge_horizon=21)]
+    (tmp_path / "experiments_dirl.json").write_text(
+        json.dumps({"experiment": "dirl", "rows": rows})
+    )
+    monkeypatch.setattr(standing, "RESULTS", tmp_path)
+    table = standing.standing().splitlines()[2:]
+    assert [line.split(" | ")[0:3] for line in table] == [
+        ["| dirl_9rooms_spec4", "seed 0", "0.970"],
+        ["| dirl_9rooms_spec4, 21 steps per edge", "seed 0", "0.770"],
+    ]
+    assert all(standing.GOAL["dirl_9rooms_spec4"] in line for line in table)
