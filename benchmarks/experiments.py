@@ -11,9 +11,9 @@
 Options: ``--seeds 0-4``, ``--layouts 0-4`` (random100), ``--budgets 80000,100000,120000``
 (timesteps per edge; a run is trained from scratch at each budget, as the paper's curves),
 ``--n-eval`` (paper: 1000), ``--max-refinements``, ``--quick`` (tiny budgets, for the tests).
-A run starts from its scenario's recommended options (``refine.config.RECOMMENDED``; random100:
-``--branches 4 --unstick 5 --unstick-steps 5 --max-refinements 20``), the flags given on top
-(``--quick``: RunConfig's defaults).
+A run starts from its scenario's recommended options (``refine.config.RECOMMENDED``; random100
+and hundred: ``--branches 4 --unstick 5 --unstick-steps 5 --max-refinements 20``), the flags
+given on top (``--quick``: RunConfig's defaults).
 Each run is one ``refine.app.run_target`` call: DiRL (or LSTS) learns the coarse spec, then
 the verified refinement loop runs (``--baseline``: no refinement, the learner alone). Per run
 the JSON row has the initial and final product of edge estimates along the best path and the
