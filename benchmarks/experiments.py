@@ -168,7 +168,7 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
                     runs.append(("random100", over, {"layout": layout}))
     elif args.experiment == "dirl":
         for spec in DIRL:
-            for horizon in (0, 21):
+            for horizon in _range(args.horizons):
                 for s in seeds:
                     runs.append(
                         (
@@ -222,6 +222,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--seeds", default="0-4")
     ap.add_argument("--layouts", default="0-4")
+    ap.add_argument(
+        "--horizons",
+        default="0,21",
+        help="dirl: steps per edge (0: the environment's horizon; 21: the original's)",
+    )
     ap.add_argument("--budgets", default="80000,100000,120000")
     ap.add_argument("--learner", default="dirl", choices=("dirl", "lsts"))
     ap.add_argument("--n-eval", type=int, default=1000)
