@@ -141,21 +141,26 @@ class RunDirHooks(RunHooks):
     def on_accept(self, run: RefinementRun, step: AcceptedStep) -> None:
         c, ch = self.ctx, run.chain
         c.book.record(f"step {step.index}: {step.procedure}", run.result)
-        if self.bounds is not None:
+        where = c.commit("refine", ch, run.result.policies, run.tried, run.attempts)
+        LOG.info("checkpoint %s: %d verified steps (%s)", where.name, step.index, c.run.path)
+        before, self.before = self.before, run.result
+        if self.bounds is None:
+            return
+        picture = c.run.path / f"regions_step{step.index}.png"
+        try:  # the step is saved first: a picture that cannot be drawn costs only itself
             plot_refinement(
                 ch.graphs[-2],
                 ch.graphs[-1],
-                c.run.path / f"regions_step{step.index}.png",
+                picture,
                 self.bounds,
                 f"step {step.index}: {step.description}",
                 self.background,
                 coords=c.tgt.spec.coords,
-                evidence=self.before.rollouts.get(step.edge),
+                evidence=before.rollouts.get(step.edge),
                 procedure=step.procedure,
             )
-        self.before = run.result
-        where = c.commit("refine", ch, run.result.policies, run.tried, run.attempts)
-        LOG.info("checkpoint %s: %d verified steps (%s)", where.name, step.index, c.run.path)
+        except Exception as exc:  # any drawing failure: the run goes on
+            LOG.warning("%s not drawn: %s: %s", picture.name, type(exc).__name__, exc)
 
 
 def run_target(

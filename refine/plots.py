@@ -33,6 +33,7 @@ from spectrl.draw import (
     SOURCE_COLOUR,
     WALL_COLOUR,
     colours,
+    fill_mask,
     fill_region,
     graph_roles,
 )
@@ -216,8 +217,8 @@ def _unsafe(
     for e in edges:
         if g.edges[e] == universe:
             continue
-        outside = g.edges[e].complement()
-        fill_region(ax, outside, AVOID_COLOUR, lo, hi, hatch="////", lw=0.8, alpha=0.55, zorder=2)
+        # cell by cell: a refined safe set's complement can need thousands of pieces
+        fill_mask(ax, lambda X, s=g.edges[e]: ~s.contains(X), AVOID_COLOUR, lo, hi)
         handles["unsafe"] = Patch(
             fc="none", ec=AVOID_COLOUR, hatch="////", label="outside the edge's safe set (AVOID)"
         )

@@ -246,6 +246,44 @@ def polygon(p: Polytope, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
     return np.asarray(pts[hull.vertices])
 
 
+#: cells per side of the grid :func:`fill_mask` draws a region on
+MASK_CELLS = 400
+
+
+def fill_mask(
+    ax: Any,
+    inside: Any,
+    colour: str,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    *,
+    alpha: float = 0.55,
+    hatch: str = "////",
+    zorder: float = 2,
+) -> None:
+    """Hatch the cells of a grid over ``[lo, hi]`` whose centres ``inside`` (points to booleans)
+    accepts: how a region too large to write as pieces is drawn (a picture, not a subset
+    decision; the grid's cell is the picture's resolution)."""
+    xs = np.linspace(lo[0], hi[0], MASK_CELLS)
+    ys = np.linspace(lo[1], hi[1], MASK_CELLS)
+    X, Y = np.meshgrid(xs, ys)
+    mask = np.asarray(inside(np.column_stack([X.ravel(), Y.ravel()])), dtype=float)
+    if not mask.any():
+        return
+    cs = ax.contourf(
+        X,
+        Y,
+        mask.reshape(X.shape),
+        levels=[0.5, 1.5],
+        colors="none",
+        hatches=[hatch],
+        alpha=alpha,
+        zorder=zorder,
+    )
+    cs.set_edgecolor(colour)
+    cs.set_linewidth(0)
+
+
 def fill_region(
     ax: Any,
     region: Region,
