@@ -116,10 +116,11 @@ class _Run:
         tried: Mapping[EdgeKey, float | None] | None = None,
         attempts: list[Attempt] | None = None,
         partial: tuple[str, ...] = (),
+        retried: int = 0,
     ) -> Path:
         labels = [*self.book.tensorboard, *self.learner.labels, *partial]
         s = self.run.seconds()
-        state = self.book.state(phase, tried or {}, attempts or (), labels, s)
+        state = self.book.state(phase, tried or {}, attempts or (), labels, s, retried)
         summary = self.book.summary(chain, attempts or (), s)
         return self.run.commit(chain, self.meta, policies, state, summary)
 
@@ -141,7 +142,9 @@ class RunDirHooks(RunHooks):
     def on_accept(self, run: RefinementRun, step: AcceptedStep) -> None:
         c, ch = self.ctx, run.chain
         c.book.record(f"step {step.index}: {step.procedure}", run.result)
-        where = c.commit("refine", ch, run.result.policies, run.tried, run.attempts)
+        where = c.commit(
+            "refine", ch, run.result.policies, run.tried, run.attempts, retried=run.retried
+        )
         LOG.info("checkpoint %s: %d verified steps (%s)", where.name, step.index, c.run.path)
         before, self.before = self.before, run.result
         if self.bounds is None:
@@ -243,7 +246,7 @@ def _refine(ctx: _Run, config: RunConfig, resume: bool, executor: Executor) -> R
     if ckpt is not None and ckpt.phase == "refine":
         book.restore(ckpt.state)
         book.reset_tensorboard()
-        chain, tried = ckpt.chain, book.tried(ckpt.state)
+        chain, tried, retried = ckpt.chain, book.tried(ckpt.state), book.retried(ckpt.state)
         initial = _reevaluate(ctx, ckpt)
     else:
         partial: dict[EdgeKey, EdgePolicy] = {}
@@ -253,7 +256,7 @@ def _refine(ctx: _Run, config: RunConfig, resume: bool, executor: Executor) -> R
         elif resume:
             LOG.info("resuming %s: no checkpoint yet, starting from the beginning", run.path)
         book.reset_tensorboard(keep_partial=[f"coarse/{edge_tag(e)}" for e in partial])
-        chain, tried = CertifiedChain(tgt.graph), {}
+        chain, tried, retried = CertifiedChain(tgt.graph), {}, 0
         initial = _coarse(ctx, partial)
         ctx.commit("refine", chain, initial.policies)
     refinement = RefinementRun(
@@ -267,6 +270,7 @@ def _refine(ctx: _Run, config: RunConfig, resume: bool, executor: Executor) -> R
         tried=tried,
         resumed=resumed,
         executor=executor,
+        retried=retried,
     )
     return refinement.run()
 
@@ -396,7 +400,8 @@ def _measured(entry: dict[str, Any]) -> str:
 def _finish(ctx: _Run, refinement: RefinementRun) -> None:
     chain, book = refinement.chain, ctx.book
     book.stop_reason = refinement.stop_reason
-    ctx.commit("refine", chain, refinement.result.policies, refinement.tried, refinement.attempts)
+    r = refinement
+    ctx.commit("refine", chain, r.result.policies, r.tried, r.attempts, retried=r.retried)
     _pictures(ctx, chain)
     n = checker.check_export(chain.to_json(ctx.meta))
     first, last = book.history[0], book.history[-1]

@@ -177,6 +177,17 @@ class RunBook:
             out[(row[0], row[1])] = float(row[2]) if len(row) == 3 else None
         return out
 
+    @staticmethod
+    def retried(state: dict[str, Any]) -> int:
+        """The retry rounds a checkpoint's loop had begun (none in checkpoints older than them)."""
+        n = state.get("retried", 0)
+        if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+            raise RunDirError(
+                f"state.json: field 'retried' has {n!r}; it must be a count >= 0 (the run "
+                "directory is damaged: start a new run with another --out)"
+            )
+        return n
+
     def record(self, label: str, result: LearnResult, timesteps: int | None = None) -> None:
         self.history.append(history_entry(label, result, timesteps))
         self._plot(len(self.history) - 1, self.history[-1])
@@ -191,11 +202,13 @@ class RunBook:
         attempts: Iterable[Attempt],
         tensorboard: Iterable[str],
         seconds: float,
+        retried: int = 0,
     ) -> dict[str, Any]:
         """What a checkpoint commits besides the chain and the policies."""
         return {
             "phase": phase,
             "tried": sorted([[*e, p] if p is not None else list(e) for e, p in tried.items()]),
+            "retried": retried,
             "attempts": self.attempts(attempts),
             "history": self.history,
             "tensorboard": sorted(set(tensorboard)),

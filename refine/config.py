@@ -28,7 +28,7 @@ BACKENDS = ("process", "ray")
 PLACEMENT = ("workers", "backend", "address")
 #: options added after runs were recorded without them, and the value that reproduces those
 #: runs (a run directory or export that lacks one ran as if it had this)
-LEGACY = {"hop_horizon": 0.0, "hop_stop": 0.0}
+LEGACY = {"hop_horizon": 0.0, "hop_stop": 0.0, "retries": 0}
 
 
 #: the options of the large worlds (random100's plans of 67-95 edges, hundred's of 45): the
@@ -70,6 +70,7 @@ NONNEGATIVE = (
     "edge_horizon",
     "hop_horizon",
     "restarts",
+    "retries",
     "confirm",
     "unstick",
     "workers",
@@ -103,6 +104,9 @@ class RunConfig:
     unstick_steps: int = _opt(4, "how many random actions --unstick takes")
     patience: int = _opt(0, "stop an edge after this many checks without improvement (0: never)")
     restarts: int = _opt(0, "retrain an edge short of --stop-at from new seeds")
+    retries: int = _opt(
+        1, "once every weak edge was tried, try the best path's again (new seeds), N times"
+    )
     stop_at: float = _opt(0.99, "a DiRL edge stops training once its check estimate reaches this")
     confirm: int = _opt(300, "DiRL: rollouts that must confirm a check at --stop-at (0: none)")
     branches: int = _opt(1, "RouteRefine: up to this many chains, one per group of start states")
@@ -180,6 +184,7 @@ class RunConfig:
             threshold=self.threshold,
             params=Params(avoid_k=self.avoid_k, margin=self.margin),
             max_refinements=self.max_refinements,
+            retries=self.retries,
             explore=ExploreConfig(branches=self.branches, hop_horizon=self.hop_horizon),
             seed=self.seed,
         )

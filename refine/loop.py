@@ -36,6 +36,7 @@ from refine.routing import explore_refine
 from refine.scoring import (
     baseline,
     no_op,
+    report,
     reusable,
     route_success,
     stop_reason,
@@ -55,6 +56,9 @@ class RefineConfig:
     threshold: float = 0.99
     params: Params = field(default_factory=Params)
     max_refinements: int = 10
+    #: rounds in which every weak edge already tried at its estimate is tried once more (its
+    #: candidates trained from new seeds: PPO's outcome on one edge varies with the seed)
+    retries: int = 0
     verify_timeout_ms: int = 20_000
     keep_best: bool = True
     #: RouteRefine's exploration for edges no candidate improves (None: off)
@@ -66,6 +70,8 @@ class RefineConfig:
             raise AutoSpecError(f"the threshold p must be in (0, 1], got {self.threshold}")
         if self.max_refinements < 0:
             raise AutoSpecError(f"max_refinements must be >= 0, got {self.max_refinements}")
+        if self.retries < 0:
+            raise AutoSpecError(f"retries must be >= 0, got {self.retries}")
 
 
 class LearnerLike(Protocol):
@@ -125,6 +131,7 @@ class RefinementRun:
         tried: Mapping[EdgeKey, float | None] | None = None,
         resumed: bool = False,
         executor: Executor | None = None,
+        retried: int = 0,
     ) -> None:
         self.factory = factory
         self.learner = learner
@@ -136,6 +143,8 @@ class RefinementRun:
         self.log = log
         #: the weak edges tried, with their estimate then (None: unknown, an old checkpoint)
         self.tried: dict[EdgeKey, float | None] = dict(tried or {})
+        #: the retry rounds begun (``RefineConfig.retries``), kept in the checkpoint's state
+        self.retried = retried
         self.attempts: list[Attempt] = []
         self.steps: list[AcceptedStep] = []
         self.stop_reason = ""
@@ -156,6 +165,8 @@ class RefinementRun:
                 self.stop_reason = f"reached --max-refinements = {self.config.max_refinements}"
                 break
             weak = weak_edges(self.result, self.config.threshold, self.tried, self._paper)
+            if not weak and self._retry():
+                weak = weak_edges(self.result, self.config.threshold, self.tried, self._paper)
             if not weak:
                 p = self.config.threshold
                 self.stop_reason = stop_reason(self.result, p, self.tried)
@@ -163,6 +174,26 @@ class RefinementRun:
             self.refine(weak[0])
         self.log(self.stop_reason)
         return self
+
+    def _retry(self) -> bool:
+        """Begin a retry round if one is left and an edge of the best plan is below ``p``:
+        those edges are tried again (the ones that hold the measured success down), and the
+        labels of their candidates' learn calls (their training seeds) are new, since they
+        count the attempts made at this step."""
+        plan, p = self.result.plan, self.config.threshold
+        on = [e for e in (plan.edges if plan is not None else []) if e in self.result.rollouts]
+        below = [e for e in on if self.result.rollouts[e].p_hat < p]
+        if self.retried >= self.config.retries or not below:
+            return False
+        self.retried += 1
+        self.log(
+            f"every weak edge was tried at its current estimate; retry round {self.retried} of "
+            f"{self.config.retries}: the {len(below)} below p on the best path are tried again, "
+            "their candidates trained from new seeds"
+        )
+        for e in below:
+            self.tried.pop(e, None)
+        return True
 
     def _paper(self, e: EdgeKey) -> bool:
         """Whether one of the paper's procedures has a candidate for ``e`` (before training)."""
@@ -398,22 +429,6 @@ class _Pending:
     attempt: Attempt
     label: str
     result: LearnResult | JobFailed | None = None
-
-
-def report(log: Log, when: str, r: LearnResult) -> None:
-    if not r.best_path:  # nothing was rolled out: no number, not 0.000 [0.000, 1.000]
-        log(f"[{when}] no path with positive estimates yet; end-to-end success not measured")
-        return
-    lo, hi = r.end_to_end_ci
-    plo, phi = r.product_ci
-    path = " -> ".join(r.best_path)
-    for sw in r.plan.switches if r.plan else []:
-        shares = ", ".join(f"{s:.2f}" for s in r.shares.get(sw.at, []))
-        path += f" (at {sw.at}: {len(sw.chains)} chains by start state, shares {shares})"
-    log(
-        f"[{when}] best path {path}; product of edge estimates {r.product:.3f} "
-        f"[{plo:.3f}, {phi:.3f}]; end-to-end success {r.end_to_end_p:.3f} [{lo:.3f}, {hi:.3f}]"
-    )
 
 
 def autospec(

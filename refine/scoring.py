@@ -169,3 +169,19 @@ def reusable(
         if new.edges[e] == old.edges[e] and new.vertices[e[1]] == old.vertices[e[1]]:
             out[e] = pol
     return out
+
+
+def report(log: Callable[[str], None], when: str, r: LearnResult) -> None:
+    if not r.best_path:  # nothing was rolled out: no number, not 0.000 [0.000, 1.000]
+        log(f"[{when}] no path with positive estimates yet; end-to-end success not measured")
+        return
+    lo, hi = r.end_to_end_ci
+    plo, phi = r.product_ci
+    path = " -> ".join(r.best_path)
+    for sw in r.plan.switches if r.plan else []:
+        shares = ", ".join(f"{s:.2f}" for s in r.shares.get(sw.at, []))
+        path += f" (at {sw.at}: {len(sw.chains)} chains by start state, shares {shares})"
+    log(
+        f"[{when}] best path {path}; product of edge estimates {r.product:.3f} "
+        f"[{plo:.3f}, {phi:.3f}]; end-to-end success {r.end_to_end_p:.3f} [{lo:.3f}, {hi:.3f}]"
+    )

@@ -14,6 +14,7 @@ from refine.horizons import chain_horizons
 from refine.learn.plan import Plan
 from refine.loop import RefineConfig, autospec
 from refine.procedures import Candidate
+from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
 from spectrl.regions import Region
 
@@ -279,3 +280,40 @@ def test_of_tied_weak_edges_one_a_paper_procedure_can_refine_comes_first() -> No
     out = autospec(g, object(), FakeLearner(fake_learn), cfg, lambda s: None)  # type: ignore[arg-type]
     assert list(out.tried)[:2] == [("M1", "G"), ("S", "M2")]
     assert out.attempts[0].procedure == "or_refine" and out.attempts[0].edge == ("M1", "G")
+
+
+@pytest.mark.parametrize("retries", [0, 1])
+def test_a_retry_round_tries_every_weak_edge_again_from_new_seeds(
+    monkeypatch: pytest.MonkeyPatch, retries: int
+) -> None:
+    g = _graph()
+    e = ("START", "GOAL")
+    V = dict(g.vertices)
+    V["GOAL"] = Region.box([8, 8], [9, 10])
+    cand = Candidate(
+        "reach_refine", e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), "a smaller goal"
+    )
+    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [cand])
+    fake = FakeLearner(lambda graph: None)
+    # the coarse graph 0.5; the candidate's first training 0.4 (not kept), its retry 0.9
+    outcomes = iter([0.5, 0.4, 0.9])
+    fake.outcome = lambda graph: FakeResult(graph, {e: FakeRollouts(next(outcomes))}, (e[0], e[1]))
+    logs: list[str] = []
+    cfg = RefineConfig(max_refinements=3, retries=retries, explore=None)
+    out = autospec(g, object(), fake, cfg, logs.append)  # type: ignore[arg-type]
+    labels = [kw.get("label") for kw in fake.calls[1:]]
+    if retries == 0:
+        assert len(out.chain.steps) == 0 and labels == ["step1.1-reach_refine"]
+        assert (
+            out.stop_reason == "no weak edge left to refine: each was tried at its current estimate"
+        )
+        return
+    assert labels == ["step1.1-reach_refine", "step1.2-reach_refine"]  # new training seeds
+    assert any("retry round 1 of 1" in line for line in logs)
+    assert len(out.chain.steps) == 1 and out.retried == 1
+    assert out.steps[0].success_after == pytest.approx(0.9)
+
+
+def test_retries_are_counted_in_a_run_and_never_below_zero() -> None:
+    with pytest.raises(AutoSpecError, match="retries must be >= 0, got -1"):
+        RefineConfig(retries=-1)

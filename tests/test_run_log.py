@@ -7,7 +7,7 @@ from types import SimpleNamespace
 from typing import Any
 
 from refine.app import _measured
-from refine.loop import report
+from refine.scoring import report
 
 
 def test_a_graph_without_a_path_is_reported_as_not_measured() -> None:

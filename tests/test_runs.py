@@ -450,3 +450,17 @@ def test_the_tried_edges_of_a_checkpoint_are_read_with_their_estimates() -> None
     for bad in ([["u"]], [["u", "v", "x"]], [["u", 2]], [["u", "v", True]], {"u": "v"}):
         with pytest.raises(RunDirError, match="field 'tried'"):
             RunBook.tried({"tried": bad})
+
+
+def test_a_checkpoint_keeps_the_retry_rounds_its_loop_began() -> None:
+    from refine.book import RunBook
+    from refine.run import RunDirError
+
+    assert RunBook.retried({}) == 0  # a checkpoint older than retry rounds
+    book = RunBook.__new__(RunBook)
+    book.prior_attempts, book.history, book.seconds_before = [], [], 0.0
+    state = book.state("refine", {("u", "v"): 0.5}, (), (), 1.0, retried=1)
+    assert RunBook.retried(state) == 1 and RunBook.tried(state) == {("u", "v"): 0.5}
+    for bad in (-1, 1.5, True, "1"):
+        with pytest.raises(RunDirError, match="field 'retried'"):
+            RunBook.retried({"retried": bad})
