@@ -170,6 +170,8 @@ class RefinementRun:
             if not weak:
                 p = self.config.threshold
                 self.stop_reason = stop_reason(self.result, p, self.tried)
+                if self.retried:
+                    self.stop_reason += f" (after {self.retried} retry round(s))"
                 break
             self.refine(weak[0])
         self.log(self.stop_reason)

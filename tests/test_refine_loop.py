@@ -312,6 +312,9 @@ def test_a_retry_round_tries_every_weak_edge_again_from_new_seeds(
     assert any("retry round 1 of 1" in line for line in logs)
     assert len(out.chain.steps) == 1 and out.retried == 1
     assert out.steps[0].success_after == pytest.approx(0.9)
+    assert out.stop_reason.endswith(
+        "each was tried at its current estimate (after 1 retry round(s))"
+    )
 
 
 def test_retries_are_counted_in_a_run_and_never_below_zero() -> None:
