@@ -215,7 +215,8 @@ def _dirl_file(spec: str) -> str:
     return str(get_scenario(name).spec_paths[key])
 
 
-def main(argv: list[str] | None = None) -> int:
+def parser() -> argparse.ArgumentParser:
+    """The command line of the experiments (``main`` parses it)."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument(
         "experiment", choices=("nine", "hundred", "random100", "panda", "dirl", "table")
@@ -273,7 +274,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--backend", default="process", choices=("process", "ray"))
     ap.add_argument("--address", default="", help="a Ray cluster to join (with --backend ray)")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     if args.experiment == "table":
         import standing
 

@@ -218,7 +218,9 @@ def _unsafe(
         if g.edges[e] == universe:
             continue
         # cell by cell: a refined safe set's complement can need thousands of pieces
-        fill_mask(ax, lambda X, s=g.edges[e]: ~s.contains(X), AVOID_COLOUR, lo, hi)
+        safe = g.edges[e]
+        # the lambda is called before the loop moves on, so it sees this safe set
+        fill_mask(ax, lambda X: ~safe.contains(X), AVOID_COLOUR, lo, hi)  # noqa: B023
         handles["unsafe"] = Patch(
             fc="none", ec=AVOID_COLOUR, hatch="////", label="outside the edge's safe set (AVOID)"
         )

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 import zlib
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -252,7 +252,7 @@ MASK_CELLS = 400
 
 def fill_mask(
     ax: Any,
-    inside: Any,
+    inside: Callable[[np.ndarray], np.ndarray],
     colour: str,
     lo: np.ndarray,
     hi: np.ndarray,

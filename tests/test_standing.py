@@ -99,27 +99,7 @@ def test_a_run_at_another_horizon_stands_apart(
 def test_the_dirl_sweep_runs_the_horizons_it_is_given() -> None:
     import experiments
 
-    args = experiments.argparse.Namespace(
-        experiment="dirl",
-        seeds="1-2",
-        budgets="40000",
-        n_eval=8,
-        max_refinements=None,
-        confirm=None,
-        restarts=None,
-        stop_at=None,
-        unstick=None,
-        unstick_steps=None,
-        branches=None,
-        hop_horizon=None,
-        hop_stop=None,
-        run_workers=1,
-        baseline=False,
-        quick=False,
-        learner="dirl",
-        layouts="0",
-        horizons="21",
-    )
+    args = experiments.parser().parse_args(["dirl", "--seeds", "1-2", "--horizons", "21"])
     runs = experiments.plan(args)
     assert len(runs) == 4 * 2
     assert {over["edge_horizon"] for _, over, _ in runs} == {21}
