@@ -95,7 +95,12 @@ def _run_options(run: argparse.ArgumentParser) -> None:
         flags = [f"--{f.name.replace('_', '-')}", *(["-p"] if f.name == "threshold" else [])]
         help_ = f.metadata["help"]
         if f.type in ("bool", bool):
-            opts.add_argument(*flags, action="store_true", default=None, help=help_)
+            opts.add_argument(
+                *flags,
+                action=argparse.BooleanOptionalAction,
+                default=None,
+                help=f"{help_} (default: {'on' if f.default else 'off'})",
+            )
             continue
         kind = {"int": int, "float": float, "str": str}[str(f.type)]
         opts.add_argument(

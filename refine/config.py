@@ -28,7 +28,7 @@ BACKENDS = ("process", "ray")
 PLACEMENT = ("workers", "backend", "address")
 #: options added after runs were recorded without them, and the value that reproduces those
 #: runs (a run directory or export that lacks one ran as if it had this)
-LEGACY = {"hop_horizon": 0.0, "hop_stop": 0.0, "retries": 0}
+LEGACY = {"hop_horizon": 0.0, "hop_stop": 0.0, "retries": 0, "warm_start": False}
 
 
 #: the options of the large worlds (random100's plans of 67-95 edges, hundred's of 45): the
@@ -99,7 +99,7 @@ class RunConfig:
     ppo: str = _opt("fast", "PPO configuration: 'fast' (batched) or 'paper'")
     max_refinements: int = _opt(5, "most refinement steps to accept")
     shaping: str = _opt("center", "edge reward: progress to the target's centre, or to the region")
-    deterministic: bool = _opt(False, "evaluate with deterministic actions (default: sample)")
+    deterministic: bool = _opt(False, "evaluate with deterministic actions (off: sampled)")
     unstick: int = _opt(0, "random actions once a run's state stays this many steps (0: off)")
     unstick_steps: int = _opt(4, "how many random actions --unstick takes")
     patience: int = _opt(0, "stop an edge after this many checks without improvement (0: never)")
@@ -115,6 +115,9 @@ class RunConfig:
     )
     hop_stop: float = _opt(
         0.998, "RouteRefine: a hop stops training once its check reaches this (0: --stop-at)"
+    )
+    warm_start: bool = _opt(
+        True, "RouteRefine: a hop starts from the previous hop's policy where that one reaches it"
     )
     avoid_k: int = _opt(10, "AvoidRefine's tail length k")
     margin: float = _opt(0.5, "grow each hull by this much (sound: intersected with the original)")
@@ -171,6 +174,7 @@ class RunConfig:
             restarts=self.restarts,
             stop_at=self.stop_at,
             hop_stop_at=self.hop_stop or None,
+            warm_start=self.warm_start,
             confirm=self.confirm,
             unstick=Unstick(self.unstick, self.unstick_steps) if self.unstick else None,
         )

@@ -62,20 +62,21 @@ class Sight:
 
     def inside(self, X: FloatArray) -> np.ndarray:
         """Per point of ``X`` (n, dim): whether it lies in explored space."""
-        idx = np.floor((np.asarray(X, np.float64) - self.lo) / self.fine).astype(np.int64)
-        grid = _dense(self)
-        if grid is None:
-            return np.array([self._cell(tuple(r)) for r in idx.tolist()], dtype=bool)
-        return grid.lookup(idx, grid.closed)
+        return self.look(X)[0]
 
     def clearance(self, X: FloatArray) -> np.ndarray:
         """Per point of ``X``: its distance to unexplored space, in fine cells (0 outside
         explored space; infinite when the grid is too large to hold, so nothing is tight)."""
+        return self.look(X)[1]
+
+    def look(self, X: FloatArray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`inside` and :meth:`clearance` of ``X`` at once (one cell lookup)."""
+        idx = np.floor((np.asarray(X, np.float64) - self.lo) / self.fine).astype(np.int64)
         grid = _dense(self)
         if grid is None:
-            return np.full(len(X), np.inf)
-        idx = np.floor((np.asarray(X, np.float64) - self.lo) / self.fine).astype(np.int64)
-        return grid.lookup(idx, grid.clear)
+            cells = np.array([self._cell(tuple(r)) for r in idx.tolist()], dtype=bool)
+            return cells.reshape(len(idx)), np.full(len(idx), np.inf)
+        return grid.lookup(idx)
 
     def _cell(self, c: Cell) -> bool:
         if c in self.seen:
@@ -87,18 +88,20 @@ class Sight:
 @dataclass(frozen=True)
 class _Grid:
     """A dense occupancy grid from cell index ``base``: explored cells and their distance to
-    the nearest unexplored one (Euclidean, in cells)."""
+    the nearest unexplored one (Euclidean, in cells). Its outermost cells are unexplored
+    (two empty cells on every side, and closing needs most neighbours explored), so a cell
+    off the grid reads as its nearest border cell: unexplored, at distance 0."""
 
     base: np.ndarray
     closed: np.ndarray
     clear: np.ndarray
 
-    def lookup(self, idx: np.ndarray, values: np.ndarray) -> np.ndarray:
-        rel = idx - self.base
-        ok = np.all((rel >= 0) & (rel < np.array(values.shape)), axis=1)
-        out = np.zeros(len(idx), dtype=values.dtype)
-        out[ok] = values[tuple(rel[ok].T)]
-        return out
+    def lookup(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        shape = np.array(self.closed.shape, dtype=np.int64)
+        step = np.ones_like(shape)  # a C-ordered array's element strides
+        step[:-1] = np.cumprod(shape[::-1])[::-1][1:]
+        flat = np.clip(idx - self.base, 0, shape - 1) @ step
+        return self.closed.ravel()[flat], self.clear.ravel()[flat]
 
 
 _GRIDS: dict[int, tuple[Sight, _Grid | None]] = {}
@@ -151,8 +154,20 @@ def seen_many(
     where it enters its target, so the part of a line inside the target's box (``box``,
     half-widths (t, dim)) or, for a target whose box row is NaN, inside ``goal`` (the edge's
     target region, which its runs never explore) need not be explored."""
+    return seen_boxes(sight, sources, targets, [box], goal)[0]
+
+
+def seen_boxes(
+    sight: Sight,
+    sources: FloatArray,
+    targets: FloatArray,
+    boxes: list[FloatArray | None],
+    goal: Goal | None = None,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`seen_many` for each of ``boxes`` in turn: the same lines, looked up once."""
     if len(sources) == 0 or len(targets) == 0:
-        return np.zeros(len(targets), dtype=np.int64), np.zeros(len(targets), dtype=np.int64)
+        none = np.zeros(len(targets), dtype=np.int64)
+        return [(none, none.copy()) for _ in boxes]
     src = np.repeat(sources, len(targets), axis=0)
     dst = np.tile(targets, (len(sources), 1))
     n = np.ceil(np.linalg.norm(dst - src, axis=1) / sight.step).astype(np.int64) + 1
@@ -160,20 +175,46 @@ def seen_many(
     frac = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
     frac = frac / np.maximum(np.repeat(n, n) - 1, 1)
     pts = src[line] + frac[:, None] * (dst - src)[line]
-    done = np.zeros(len(pts), dtype=bool)
-    if box is not None:
-        hb = np.tile(np.asarray(box, np.float64), (len(sources), 1))[line]
-        end = np.isnan(hb[:, 0])
-        done = ~end & np.all(np.abs(pts - dst[line]) <= np.nan_to_num(hb), axis=1)
-        if goal is not None and end.any():
-            done[end] |= np.asarray(goal(pts[end]), dtype=bool)
-    free = done | sight.inside(pts)
-    near = np.linalg.norm((pts - src[line]) / sight.fine, axis=1) < CLEAR
-    roomy = done | near | (sight.clearance(pts) >= CLEAR)
-    seen = np.bincount(line[~free], minlength=len(src)) == 0
-    spare = seen & (np.bincount(line[~roomy], minlength=len(src)) == 0)
+    inside, clear = sight.look(pts)
+    roomy0 = clear >= CLEAR
+    tight = np.flatnonzero(~roomy0)  # only there does the distance from the source matter
+    roomy0[tight] = np.linalg.norm((pts[tight] - src[line[tight]]) / sight.fine, axis=1) < CLEAR
+    # only a point that is unexplored or tight can spoil its line, unless its run has ended
+    bad = np.flatnonzero(~(inside & roomy0))
+    ends = _Ends(pts[bad], line[bad], dst, len(sources), goal)
     shape = (len(sources), len(targets))
-    return seen.reshape(shape).sum(axis=0), spare.reshape(shape).sum(axis=0)
+    out = []
+    for box in boxes:
+        go = bad[~ends.inside(box)]
+        seen = np.bincount(line[go[~inside[go]]], minlength=len(src)) == 0
+        spare = seen & (np.bincount(line[go[~roomy0[go]]], minlength=len(src)) == 0)
+        out.append((seen.reshape(shape).sum(axis=0), spare.reshape(shape).sum(axis=0)))
+    return out
+
+
+class _Ends:
+    """Which of the points ``pts`` (on lines ``line``) lie where their runs have ended: in the
+    target's box, or for a NaN box row in ``goal`` (asked once per set of such points)."""
+
+    def __init__(
+        self, pts: FloatArray, line: np.ndarray, dst: FloatArray, n_src: int, goal: Goal | None
+    ) -> None:
+        self.pts, self.line, self.dst, self.n_src, self.goal = pts, line, dst, n_src, goal
+        self.asked: tuple[bytes, np.ndarray] | None = None
+
+    def inside(self, box: FloatArray | None) -> np.ndarray:
+        pts, line = self.pts, self.line
+        if box is None:
+            return np.zeros(len(pts), dtype=bool)
+        hb = np.tile(np.asarray(box, np.float64), (self.n_src, 1))[line]
+        end = np.isnan(hb[:, 0])
+        done = ~end & np.all(np.abs(pts - self.dst[line]) <= np.nan_to_num(hb), axis=1)
+        if self.goal is not None and end.any():
+            key = end.tobytes()
+            if self.asked is None or self.asked[0] != key:
+                self.asked = (key, np.asarray(self.goal(pts[end]), dtype=bool))
+            done[end] |= self.asked[1]
+        return done
 
 
 def box_sources(sight: Sight, a: FloatArray, half: FloatArray) -> FloatArray:
@@ -247,9 +288,8 @@ def plan(
         window &= np.any(np.abs(pts - pts[i]) > h, axis=1) | (np.arange(len(pts)) == m)
         ahead = np.flatnonzero(window).tolist() or [min(p + 1, m)]
         last = np.array([k == m for k in ahead])
-        for s2, size in enumerate(SIZES):
-            box = np.where(last[:, None], np.nan, half * size)
-            seen, spare = seen_many(sight, src, pts[ahead], box, goal)
+        boxes: list[FloatArray | None] = [np.where(last[:, None], np.nan, half * z) for z in SIZES]
+        for s2, (seen, spare) in enumerate(seen_boxes(sight, src, pts[ahead], boxes, goal)):
             cost = 1.0 + UNSEEN * (1.0 - seen / len(src)) + TIGHT * (1.0 - spare / len(src))
             shares = zip((seen / len(src)).tolist(), (spare / len(src)).tolist(), strict=True)
             for k, sh, c in zip(ahead, shares, cost.tolist(), strict=True):

@@ -127,3 +127,52 @@ def test_a_funnel_gives_each_room_of_starts_its_own_branch_into_one_chain() -> N
     assert isinstance(cand, Candidate) and "unions of boxes" in cand.description
     report = verify_step(g, cand.graph, cand.witness)
     assert report.ok, report.failure
+
+
+def _seen_reference(
+    s: Sight, sources: np.ndarray, targets: np.ndarray, box: np.ndarray, goal: object
+) -> tuple[np.ndarray, np.ndarray]:
+    """``seen_many`` line by line, as its docstring says."""
+    from refine.waypoints import CLEAR
+
+    seen, spare = np.zeros(len(targets), int), np.zeros(len(targets), int)
+    for (j, b), a in itertools.product(enumerate(targets), sources):
+        n = int(np.ceil(np.linalg.norm(b - a) / s.step)) + 1
+        pts = a + (np.arange(n) / max(n - 1, 1))[:, None] * (b - a)
+        if np.isnan(box[j, 0]):
+            done = np.asarray(goal(pts), bool)  # type: ignore[operator]
+        else:
+            done = np.all(np.abs(pts - b) <= box[j], axis=1)
+        near = np.linalg.norm((pts - a) / s.fine, axis=1) < CLEAR
+        ok = bool((done | s.inside(pts)).all())
+        seen[j] += ok
+        spare[j] += ok and bool((done | near | (s.clearance(pts) >= CLEAR)).all())
+    return seen, spare
+
+
+def test_lines_are_seen_as_the_line_by_line_rule_says() -> None:
+    from refine.waypoints import seen_boxes
+
+    for k in range(6):
+        rng = np.random.default_rng(k)
+        s = _sight(
+            [
+                tuple(sorted(rng.uniform(0, 12, 2))) + tuple(sorted(rng.uniform(0, 12, 2)))
+                for _ in range(4)
+            ]
+        )  # type: ignore[misc]
+        sources, targets = rng.uniform(-1, 13, (5, 2)), rng.uniform(-1, 13, (7, 2))
+        boxes = [np.full((7, 2), z) for z in (0.5, 1.5)]
+        for b in boxes:
+            b[-1] = np.nan  # the last target's runs end in the goal region
+
+        def goal(X: np.ndarray) -> np.ndarray:
+            return np.asarray(X[:, 0] > 11.0)
+
+        got = seen_boxes(s, sources, targets, list(boxes), goal)
+        for b, (seen, spare) in zip(boxes, got, strict=True):
+            want = _seen_reference(s, sources, targets, b, goal)
+            assert (seen == want[0]).all() and (spare == want[1]).all()
+            alone = seen_many(s, sources, targets, b, goal)
+            assert (alone[0] == seen).all() and (alone[1] == spare).all()
+        assert s.clearance(np.array([[-50.0, -50.0]]))[0] == 0.0  # off the grid: unexplored

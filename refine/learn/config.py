@@ -35,6 +35,13 @@ class LearnConfig:
     * ``hop_stop_at``: ``stop_at`` for the edges with horizons of their own (RouteRefine's
       hops, :mod:`refine.horizons`; ``None``: ``stop_at``). A chain of n hops is as sure as
       the product of its hops, so a hop must be surer than an edge the chain replaces.
+    * ``warm_start``: a hop whose source vertex was reached by a trained edge starts training
+      from that edge's network (its action noise reset; :func:`~refine.learn.policy.warm_params`)
+      instead of PPO's random one. Consecutive hops of a chain are the same kind of task -- a
+      short line of sight, observed relative to the target -- so the previous hop's policy is
+      most of the way there. Only a network that already reaches the hop's target in
+      ``warm_gate`` of ``n_check`` rollouts is kept (a chain that turns a corner asks the
+      network to unlearn its last hop); restarts start from PPO's own initialisation.
     * ``restarts``: an edge whose best check reached its target but not ``stop_at`` is
       trained again from another seed, at most this many times; the best attempt is kept.
     * ``keep_best``: when an edge stops below its best check estimate (patience, budget),
@@ -62,6 +69,8 @@ class LearnConfig:
     give_up: int | None = 49_152
     keep_best: bool = True
     restarts: int = 0
+    warm_start: bool = False
+    warm_gate: float = 0.5
     confirm: int = 0
     hop_stop_at: float | None = None
     n_eval: int = 1000
@@ -91,6 +100,8 @@ class LearnConfig:
             v = getattr(self, key)
             if v is not None and not 0.0 < v <= 1.0:
                 raise LearnError(f"LearnConfig.{key} must be in (0, 1], got {v}")
+        if not 0.0 <= self.warm_gate <= 1.0:
+            raise LearnError(f"LearnConfig.warm_gate must be in [0, 1], got {self.warm_gate}")
         if self.give_up is not None and self.give_up < 1:
             raise LearnError(f"LearnConfig.give_up must be >= 1, got {self.give_up}")
         for key in ("restarts", "confirm"):

@@ -19,7 +19,7 @@ import numpy as np
 from envs.edge import EdgeEnvFactory, Prefix
 from envs.types import FloatArray, Sampler
 from refine.learn.config import LearnConfig
-from refine.learn.policy import EdgePolicy
+from refine.learn.policy import EdgePolicy, Params
 from refine.learn.result import edge_seed
 from refine.learn.rollouts import EdgeRollouts, run_edge
 from refine.learn.task import EdgeTask
@@ -32,7 +32,9 @@ class EdgeJob:
 
     ``pool``: the start states of the edge's source (``None``: the environment's own initial
     states, for edges out of the graph's source); ``prefix``: for a replaying factory, the path
-    policy to the source vertex, replayed before every run instead of drawing from ``pool``.
+    policy to the source vertex, replayed before every run instead of drawing from ``pool``;
+    ``init``: the policy parameters training starts from (``None``: PPO's own initialisation;
+    see :func:`~refine.learn.policy.warm_params`).
     """
 
     edge: EdgeKey
@@ -41,6 +43,7 @@ class EdgeJob:
     horizon: int
     pool: FloatArray | None = None
     prefix: Prefix | None = None
+    init: Params | None = None
 
     def seed(self, salt: str) -> int:
         return edge_seed(self.config.seed, self.edge, salt)

@@ -34,6 +34,9 @@ from spectrl.graph import EdgeKey
 FORMAT = "autospec.policies"
 VERSION = 1
 
+#: a policy network's parameters by name, as plain arrays (a job that carries them pickles small)
+Params = dict[str, NDArray[np.float32]]
+
 
 def _plain(pol: Any) -> bool:
     """A policy whose ``predict`` is a forward pass and a clip (Box spaces, no squashing)."""
@@ -124,6 +127,26 @@ class EdgePolicy:
         set_threads(state["config"].torch_threads)
         state = dict(state, model=silenced(PPO.load(io.BytesIO(state["model"]), device="cpu")))
         self.__dict__.update(state)
+
+
+def warm_params(policy: EdgePolicy, reset_noise: bool = True) -> Params:
+    """The parameters of ``policy``'s network, for another edge's training to start from. The
+    action noise is reset to PPO's initial ``log_std`` (0): a trained edge's noise has narrowed
+    to what its own task needed, and the next edge must explore its own."""
+    out = {k: v.detach().cpu().numpy().copy() for k, v in policy.model.policy.state_dict().items()}
+    if reset_noise and "log_std" in out:
+        out["log_std"] = np.zeros_like(out["log_std"])
+    return out
+
+
+def load_params(model: PPO, params: Params) -> None:
+    """Start ``model``'s network from ``params`` (a network of the same shape)."""
+    own = model.policy.state_dict()
+    shapes = {k: tuple(v.shape) for k, v in own.items()}
+    given = {k: tuple(v.shape) for k, v in params.items()}
+    if shapes != given:
+        raise LearnError(f"cannot start a network of shapes {shapes} from parameters {given}")
+    model.policy.load_state_dict({k: torch.as_tensor(v) for k, v in params.items()})
 
 
 def edge_tag(edge: EdgeKey) -> str:

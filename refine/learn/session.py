@@ -30,7 +30,7 @@ from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
 from refine.learn.measure import path_runs
 from refine.learn.path import PathRollouts
 from refine.learn.plan import Plan, Switch, best_plan, live_switches, plan_value
-from refine.learn.policy import EdgePolicy, edge_tag
+from refine.learn.policy import EdgePolicy, Params, edge_tag, warm_params
 from refine.learn.ppo import set_threads
 from refine.learn.result import LearnResult, best_path, edge_seed
 from refine.learn.rollouts import EdgeRollouts
@@ -141,19 +141,11 @@ class Session:
                 )
             if len(out) > len(self.graph.vertices):
                 raise LearnError(f"the recorded path to {vertex!r} has a cycle")
-            t = self.task(e)
-            pol = self.policies[e]
-            out.append(
-                PrefixEdge(
-                    e,
-                    pol,
-                    t.target,
-                    t.safe,
-                    t.target_point,
-                    self.horizon_of(e),
-                    self.config.deterministic,
-                )
+            t, pol, h = self.task(e), self.policies[e], self.horizon_of(e)
+            edge = PrefixEdge(
+                e, pol, t.target, t.safe, t.target_point, h, self.config.deterministic
             )
+            out.append(edge)
             v = e[0]
         return tuple(reversed(out))
 
@@ -189,7 +181,15 @@ class Session:
             self.horizon_of(edge),
             pool=pool,
             prefix=self.prefix(u) if self.replays and not source else None,
+            init=self.warm_start(edge),
         )
+
+    def warm_start(self, edge: EdgeKey) -> Params | None:
+        """What a hop starts training from (``LearnConfig.warm_start``): the network of the edge
+        its source was reached by, if that has the hop's PPO settings."""
+        on = self.config.warm_start and edge in self.horizons
+        pol = self.policies.get(self.via.get(edge[0], ("", ""))) if on else None
+        return warm_params(pol) if pol and pol.config == self.config.ppo_config else None
 
     def branch_pool(self, sw: Switch, head: str) -> FloatArray:
         """The start states of ``sw.at`` that take the chain through ``head`` (its group's
@@ -323,15 +323,8 @@ class Session:
             w = self._writers.get(edge_tag(edge))
             if w is not None:
                 w.add_scalar("edge/success", ro.p_hat, done.timesteps)
-        LOG.debug(
-            "  edge %s -> %s: %s; estimate %.3f [%.3f, %.3f] from %d runs",
-            *edge,
-            how,
-            ro.p_hat,
-            lo,
-            hi,
-            ro.n,
-        )
+        est = f"estimate {ro.p_hat:.3f} [{lo:.3f}, {hi:.3f}] from {ro.n} runs"
+        LOG.debug("  edge %s -> %s: %s; %s", *edge, how, est)
         if edge in self._bars:
             self._bars.pop(edge).close()
         self.history.append(

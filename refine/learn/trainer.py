@@ -26,7 +26,7 @@ from refine.learn.callbacks import (
     stopping_rules,
 )
 from refine.learn.jobs import EdgeJob, evaluate, rollout_steps
-from refine.learn.policy import EdgePolicy, edge_tag
+from refine.learn.policy import EdgePolicy, Params, edge_tag, load_params
 from refine.learn.ppo import ObsScaler, ScaledVecEnv, make_ppo
 from refine.learn.rollouts import EdgeRollouts
 from refine.learn.seeding import RngStreams
@@ -50,8 +50,14 @@ class EdgeTrainer:
         self.eval_steps = 0
         #: this trainer's own global streams (PPO's seeding, action draws, minibatch shuffles)
         self.rng = RngStreams(self._seed())
+        #: what the network a warm start offered reached on this edge before training
+        self.warm_p: float | None = None
+        #: that check, if the trainer starts from the offered network
+        self.warm: Check | None = None
         with self.rng.active():
             self.policy = self._new_policy()
+        if attempt == 0 and job.init is not None:  # a restart tries PPO's own start
+            self._try_warm(job.init)
 
     def _counting(self) -> TaskFn:
         """The edge task, also counting the training episodes that reach the target."""
@@ -84,6 +90,21 @@ class EdgeTrainer:
         return EdgePolicy(
             job.edge, model, ppo, t.target_point, job.horizon, t.params(), 0, seed, scaler
         )
+
+    def _try_warm(self, init: Params) -> None:
+        """Start from ``init`` if it already reaches the target in ``warm_gate`` of the
+        ``n_check`` rollouts, else from PPO's own initialisation (restored exactly)."""
+        net = self.policy.model.policy
+        own = {k: v.detach().clone() for k, v in net.state_dict().items()}
+        load_params(self.policy.model, init)
+        t0 = time.perf_counter()
+        self.warm_p = self.evaluate(self.job.config.n_check, "warm").p_hat
+        self.seconds += time.perf_counter() - t0
+        if self.warm_p < self.job.config.warm_gate:
+            net.load_state_dict(own)
+            return
+        self.warm = Check(0, self.warm_p, 0)
+        self.checks.append(self.warm)
 
     def _seed(self) -> int:
         salt = self.job.config.salt
@@ -126,15 +147,16 @@ class EdgeTrainer:
         return check
 
     def train(self, callback: TrainCallback) -> EdgePolicy:
-        """Train in chunks of ``eval_every`` until ``callback`` says stop."""
+        """Train in chunks of ``eval_every`` until ``callback`` says stop; a warm start's check
+        is the first (a network that already passes ``stop_at`` is not trained at all)."""
         cfg = self.job.config
         callback.init_callback(self)
         callback.on_training_start()
-        while True:
+        go = self.warm is None or callback.on_check(self.warm)
+        while go:
             left = cfg.edge_timesteps - self.timesteps
             check = self.chunk(min(cfg.eval_every, max(left, 1)))
-            if not callback.on_check(check):
-                break
+            go = callback.on_check(check)
         callback.on_training_end()
         return self.policy
 
@@ -161,11 +183,14 @@ def best_of_restarts(
     that reached its target but not ``stop_at`` is trained again from other seeds, up to
     ``restarts`` times (``fresh()``: their callbacks), and the attempt with the best check is
     returned, charged with the work of the others (PPO's outcome on one edge varies widely
-    between seeds). A check at ``stop_at`` that its confirmation refuted is short of it."""
+    between seeds). A check at ``stop_at`` that its confirmation refuted is short of it. A
+    warm start (:meth:`EdgeTrainer._try_warm`) that ends short of a ``stop_at`` is a bet lost:
+    the edge is trained once more from PPO's own initialisation, whatever it reached."""
     cfg = trainer.job.config
     trainer.train(CallbackList([*stopping_rules(cfg), *callbacks]))
-    for attempt in range(1, cfg.restarts + 1):
-        if trainer.reached_stop or trainer.best == 0.0:
+    warm = trainer.warm is not None and cfg.stop_at is not None
+    for attempt in range(1, cfg.restarts + 1 + warm):
+        if trainer.reached_stop or (trainer.best == 0.0 and not (warm and attempt == 1)):
             break
         other = EdgeTrainer(trainer.job, trainer.factory, attempt)
         other.train(CallbackList([*stopping_rules(cfg), *fresh()]))

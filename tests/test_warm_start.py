@@ -1,0 +1,157 @@
+"""Warm starts (LearnConfig.warm_start): a hop starts from the network of the edge its source
+was reached by, where that network already reaches the hop's target; otherwise, and for a bet
+that ends short of ``stop_at``, from PPO's own initialisation."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+import torch
+
+import envs
+from envs.scenarios import spec_for
+from refine.config import RunConfig
+from refine.learn import EdgeTrainer, LearnConfig, PPOConfig
+from refine.learn.callbacks import Check
+from refine.learn.policy import load_params, warm_params
+from refine.learn.session import Session
+from refine.learn.trainer import best_of_restarts
+from spectrl.errors import LearnError
+from spectrl.graph import AbstractGraph
+
+torch.set_num_threads(1)
+
+TINY = PPOConfig(name="tiny", num_envs=8, n_steps=32, batch_size=64, n_epochs=2)
+FIRST, HOP = ("START", "R20"), ("R20", "R22")
+
+
+def tiny(**kw: object) -> LearnConfig:
+    base: dict[str, object] = dict(
+        ppo=TINY, edge_timesteps=512, eval_every=256, n_check=8, n_eval=16, n_path_eval=16
+    )
+    return LearnConfig(**{**base, "stop_at": None, "patience": None, **kw})  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def nine() -> tuple[AbstractGraph, envs.RoomsEdgeEnvFactory]:
+    return spec_for("dirl9:spec3").compile(), envs.edge_env_factory("dirl9")
+
+
+def session(nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], **kw: object) -> Session:
+    """A session that has trained FIRST and starts HOP (a hop: it has a horizon of its own)
+    from FIRST's arrivals."""
+    g, f = nine
+    s = Session("dirl", g, f, tiny(**kw), horizons={HOP: 40})
+    s.set_starts("START", None)
+    s.train(FIRST)
+    s.final_eval(FIRST)
+    s.set_starts("R20", g.vertices["R20"].sample(8, np.random.default_rng(0)), via=FIRST)
+    return s
+
+
+def params(t: EdgeTrainer) -> dict[str, np.ndarray]:
+    return {k: v.detach().numpy().copy() for k, v in t.policy.model.policy.state_dict().items()}
+
+
+@dataclass
+class Fake:
+    p_hat: float
+    successes: int = 0
+    n: int = 8
+    trajectories: tuple[np.ndarray, ...] = ()
+
+
+def test_a_hop_is_offered_the_network_its_source_was_reached_by(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
+) -> None:
+    s = session(nine, warm_start=True)
+    init = s.job(HOP).init
+    assert init is not None
+    first = s.policies[FIRST].model.policy.state_dict()
+    for k, v in init.items():
+        want = np.zeros_like(v) if k == "log_std" else first[k].numpy()
+        assert np.array_equal(v, want), k  # the noise is reset, the rest copied
+    assert s.job(FIRST).init is None  # not a hop
+    assert session(nine).job(HOP).init is None  # warm starts off (the default)
+
+
+def test_the_offered_network_is_kept_only_where_it_reaches_the_target(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    s = session(nine, warm_start=True, warm_gate=0.5)
+    job = s.job(HOP)
+    assert job.init is not None
+    cold = params(EdgeTrainer(dataclasses.replace(job, init=None), s.factory))
+    for p, kept in ((0.75, True), (0.25, False)):
+        monkeypatch.setattr(EdgeTrainer, "evaluate", lambda self, n, salt, p=p: Fake(p))
+        t = EdgeTrainer(job, s.factory)
+        assert t.warm_p == p
+        got = params(t)
+        want = job.init if kept else cold
+        assert all(np.array_equal(got[k], want[k]) for k in want)  # cold: PPO's own, exactly
+        assert (t.warm is not None) == kept and (t.checks == [Check(0, p, 0)]) == kept
+
+
+def test_an_offered_network_at_stop_at_is_not_trained(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    s = session(nine, warm_start=True, stop_at=0.9)
+    monkeypatch.setattr(EdgeTrainer, "evaluate", lambda self, n, salt: Fake(1.0, 8))
+    t = best_of_restarts(EdgeTrainer(s.job(HOP), s.factory), [])
+    assert t.reached_stop and t.timesteps == 0 and t.attempt == 0
+
+
+def test_a_warm_start_short_of_stop_at_is_trained_again_from_ppos_own_start(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    s = session(nine, warm_start=True, stop_at=0.99)
+    plain = session(nine, stop_at=0.99)
+    outcomes = iter([0.7, 0.8])  # the warm attempt, then the cold one
+
+    def fake_train(self: EdgeTrainer, callback: object) -> object:
+        self.timesteps += 1000
+        self.checks.append(Check(1000, next(outcomes), 1))
+        return self.policy
+
+    monkeypatch.setattr(EdgeTrainer, "evaluate", lambda self, n, salt: Fake(0.6))
+    monkeypatch.setattr(EdgeTrainer, "train", fake_train)
+    t = best_of_restarts(EdgeTrainer(s.job(HOP), s.factory), [])
+    assert t.attempt == 1 and t.warm is None and t.best == 0.8 and t.timesteps == 2000
+    # without a warm start, no restart (restarts = 0)
+    outcomes = iter([0.7])
+    cold = best_of_restarts(EdgeTrainer(plain.job(HOP), s.factory), [])
+    assert cold.attempt == 0 and cold.timesteps == 1000
+
+
+def test_a_warm_started_hop_trains_from_its_check_and_reproduces(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
+) -> None:
+    runs = []
+    for _ in range(2):
+        s = session(nine, warm_start=True, warm_gate=0.0)  # always take the offered network
+        s.train(HOP)
+        t = s.trainers[HOP]
+        assert t.warm is not None and t.checks[0] == t.warm and t.timesteps == 512
+        runs.append((params(t), s.final_eval(HOP).success))
+    (a, sa), (b, sb) = runs
+    assert all(np.array_equal(a[k], b[k]) for k in a) and np.array_equal(sa, sb)
+
+
+def test_parameters_of_another_shape_are_refused(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
+) -> None:
+    s = session(nine)
+    bigger = session(nine, ppo=TINY.replace(net_arch=(32,)))
+    with pytest.raises(LearnError, match="cannot start a network of shapes"):
+        load_params(s.policies[FIRST].model, warm_params(bigger.policies[FIRST]))
+    with pytest.raises(LearnError, match="warm_gate must be in"):
+        LearnConfig(warm_gate=1.5)
+
+
+def test_runs_start_warm_by_default_and_older_runs_resume_cold() -> None:
+    assert RunConfig().learn_config().warm_start
+    assert not RunConfig(warm_start=False).learn_config().warm_start
+    assert not RunConfig.from_json({"seed": 1}).warm_start  # a run.json from before the option
