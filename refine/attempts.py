@@ -60,6 +60,8 @@ class Trial:
     report: StepReport
     result: LearnResult
     attempt: Attempt
+    #: its learn call's label (the seeds of the edges it trained)
+    label: str = ""
 
     @property
     def p_after(self) -> float:

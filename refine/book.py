@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +55,7 @@ class LabelledLearner:
         switches: Sequence[Switch] = (),
         horizons: Mapping[EdgeKey, int] | None = None,
         end_to_end: bool = True,
+        scope: Collection[EdgeKey] | None = None,
     ) -> LearnResult:
         name = label or self.label
         out = self._learner(name).learn(
@@ -67,6 +68,7 @@ class LabelledLearner:
             salt=label or "",  # a refinement step's edges get their own seeds
             horizons=horizons,
             end_to_end=end_to_end,
+            scope=scope,
         )
         self.labels.append(name)
         return out
@@ -81,6 +83,7 @@ class LabelledLearner:
         switches: Sequence[Switch] = (),
         horizons: Mapping[EdgeKey, int] | None = None,
         end_to_end: bool = True,
+        scope: Collection[EdgeKey] | None = None,
     ) -> Job[LearnResult]:
         name = label or self.label
         self.labels.append(name)
@@ -92,6 +95,7 @@ class LabelledLearner:
             salt=label or "",
             horizons=horizons,
             end_to_end=end_to_end,
+            scope=scope,
         )
         return dataclasses.replace(job, name=name)
 

@@ -224,8 +224,12 @@ class RefinementRun:
         for key in ("switch", "horizons"):  # the path policy needs them wherever it goes
             if key in cand.details:
                 info[key] = cand.details[key]
+        done = trial.result
+        if getattr(done, "deferred", None):  # the edges past its route, estimated now
+            kw = self._kw(cand, trial.label, done)
+            done = done.completed_by(self.learner.learn(cand.graph, self.factory, **kw))
         self.chain.add(cand.graph, cand.witness, trial.report, info)
-        self.result = trial.result
+        self.result = done
         if isinstance(self.result, LearnResult):  # its end-to-end runs, left out in training
             self.result = measured(self.result, self.factory)
         self.steps.append(step)
@@ -372,30 +376,27 @@ class RefinementRun:
         return _Pending(cand, rep, att, f"step{step}.{i + 1}-{cand.procedure}")
 
     def _train(self, todo: list[_Pending]) -> list[LearnResult | JobFailed]:
-        """Train the verified candidates: here, one after another, or as jobs on the executor."""
-        g, result = self.graph, self.result
-
-        def reuse(p: _Pending) -> dict[EdgeKey, Any]:
-            return reusable(result, g, p.cand.graph, p.cand.train)
-
-        def kw(p: _Pending) -> dict[str, Any]:
-            sw = [*chain_switches(self.chain.steps), *candidate_switch(p.cand)]
-            hz = {**chain_horizons(self.chain.steps), **candidate_horizons(p.cand)}
-            # a candidate's end-to-end runs wait until it is accepted (refine)
-            return {
-                "reuse": reuse(p),
-                "label": p.label,
-                "switches": sw,
-                "horizons": hz,
-                "end_to_end": False,
-            }
-
+        """Train the verified candidates: here, one after another, or as jobs on the executor.
+        Each is scored by its route alone, so the edges past it wait (``scope``)."""
+        calls = [(p.cand.graph, self._kw(p.cand, p.label, scoped=True)) for p in todo]
         if self.executor is None or isinstance(self.executor, SerialExecutor):
-            return [self.learner.learn(p.cand.graph, self.factory, **kw(p)) for p in todo]
+            return [self.learner.learn(g, self.factory, **kw) for g, kw in calls]
         if len(todo) > 1:
             self.log(f"  training {len(todo)} candidates at once on {self.executor.describe()}")
-        jobs = [self.learner.job(p.cand.graph, self.factory, **kw(p)) for p in todo]
-        return self.executor.map(jobs)
+        return self.executor.map([self.learner.job(g, self.factory, **kw) for g, kw in calls])
+
+    def _kw(self, cand: Candidate, label: str, done: Any = None, scoped: bool = False) -> Any:
+        """A candidate's learn call (reusing ``done``'s policies too); ``scoped``: only the
+        estimates its route needs. Its end-to-end runs wait (refine)."""
+        reuse = reusable(self.result, self.graph, cand.graph, cand.train)
+        return {
+            "reuse": reuse | (done.policies if done is not None else {}),
+            "label": label,
+            "switches": [*chain_switches(self.chain.steps), *candidate_switch(cand)],
+            "horizons": {**chain_horizons(self.chain.steps), **candidate_horizons(cand)},
+            "end_to_end": False,
+            "scope": {*cand.train, *cand.route} if scoped else None,
+        }
 
     def _settle(self, b: _Pending | CannotRefine) -> Trial | None:
         """Record one outcome of a batch, in its turn."""
@@ -419,7 +420,7 @@ class RefinementRun:
         self.hooks.on_attempt(self, att)
         if isinstance(res, JobFailed) or res is None:
             return None
-        return Trial(cand, b.rep, res, att)
+        return Trial(cand, b.rep, res, att, b.label)
 
 
 @dataclass(eq=False)

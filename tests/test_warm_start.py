@@ -126,6 +126,16 @@ def test_a_warm_start_short_of_stop_at_is_trained_again_from_ppos_own_start(
     assert cold.attempt == 0 and cold.timesteps == 1000
 
 
+def test_a_warm_start_short_of_stop_at_has_half_the_budget_then_a_cold_one_the_whole(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    s = session(nine, warm_start=True, stop_at=0.99, edge_timesteps=1024)
+    monkeypatch.setattr(EdgeTrainer, "evaluate", lambda self, n, salt: Fake(0.6, 5))
+    t = best_of_restarts(EdgeTrainer(s.job(HOP), s.factory), [])
+    assert t.attempt == 0 and t.warm is not None  # equal best checks: the first attempt stays
+    assert t.timesteps == 512 + 1024  # the bet's half, then the cold attempt's whole budget
+
+
 def test_a_warm_started_hop_trains_from_its_check_and_reproduces(
     nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory],
 ) -> None:

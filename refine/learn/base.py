@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import copy
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any, ClassVar
 
 from envs.edge import EdgeEnvFactory
@@ -42,6 +42,7 @@ class Learner(ABC):
         salt: str = "",
         horizons: Mapping[EdgeKey, int] | None = None,
         end_to_end: bool = True,
+        scope: Collection[EdgeKey] | None = None,
     ) -> LearnResult:
         """Learn edge policies for ``graph``. ``reuse``: already trained policies for some
         edges, which are re-evaluated from the new start distributions but not trained.
@@ -54,7 +55,11 @@ class Learner(ABC):
         gives it a fresh attempt, not the same seeds that trained it before). ``horizons``:
         edges with fewer steps than the environment's horizon (RouteRefine's hops).
         ``end_to_end=False``: leave the plan's end-to-end runs to
-        :func:`~refine.learn.measure.measured` (a candidate that may not be accepted)."""
+        :func:`~refine.learn.measure.measured` (a candidate that may not be accepted).
+        ``scope``: the edges whose estimates the caller needs; DiRL leaves out a reused edge
+        outside it that would have to be rolled out again (its starts have changed), and the
+        edges only it leads to (``LearnResult.deferred``; a candidate's route is scored alone,
+        and only the accepted one is completed, :meth:`LearnResult.completed_by`)."""
         cfg = self.config if seed is None else self.config.replace(seed=seed)
         if salt:
             cfg = cfg.replace(salt=salt)
@@ -69,6 +74,7 @@ class Learner(ABC):
         session.on_edge = on_edge
         session.executor = executor
         session.measure_path = end_to_end
+        session.scope = None if scope is None else frozenset(scope)
         self._run(session, dict(reuse or {}))
         return session.result()
 
@@ -83,6 +89,7 @@ class Learner(ABC):
         salt: str = "",
         horizons: Mapping[EdgeKey, int] | None = None,
         end_to_end: bool = True,
+        scope: Collection[EdgeKey] | None = None,
     ) -> Job[LearnResult]:
         """This learn call as a job for :mod:`refine.parallel` (a worker process or a Ray
         task), with no progress bar: workers share one terminal. It gives what :meth:`learn`
@@ -100,6 +107,7 @@ class Learner(ABC):
                 "salt": salt,
                 "horizons": dict(horizons or {}),
                 "end_to_end": end_to_end,
+                "scope": None if scope is None else frozenset(scope),
             },
         )
 
@@ -118,6 +126,7 @@ def learn_in_job(
     salt: str = "",
     horizons: Mapping[EdgeKey, int] | None = None,
     end_to_end: bool = True,
+    scope: Collection[EdgeKey] | None = None,
 ) -> LearnResult:
     """What a :meth:`Learner.job` runs, wherever it runs."""
     return learner.learn(
@@ -129,4 +138,5 @@ def learn_in_job(
         salt=salt,
         horizons=horizons,
         end_to_end=end_to_end,
+        scope=scope,
     )

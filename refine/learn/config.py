@@ -41,7 +41,8 @@ class LearnConfig:
       short line of sight, observed relative to the target -- so the previous hop's policy is
       most of the way there. Only a network that already reaches the hop's target in
       ``warm_gate`` of ``n_check`` rollouts is kept (a chain that turns a corner asks the
-      network to unlearn its last hop); restarts start from PPO's own initialisation.
+      network to unlearn its last hop); one that ends short of ``stop_at`` is trained again
+      from PPO's own initialisation, as are restarts (docs/DESIGN.md §7e).
     * ``restarts``: an edge whose best check reached its target but not ``stop_at`` is
       trained again from another seed, at most this many times; the best attempt is kept.
     * ``keep_best``: when an edge stops below its best check estimate (patience, budget),

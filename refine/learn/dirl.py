@@ -63,6 +63,8 @@ class DiRL(Learner):
             session.train_ahead([e for e in edges if e not in reuse])
             for e in edges:
                 v = e[1]
+                if e in reuse and _deferred(session, e, reuse[e]):
+                    continue
                 if e in reuse:
                     session.reuse(e, reuse[e])
                 elif e not in session.done:
@@ -75,6 +77,18 @@ class DiRL(Learner):
                     cost[v] = nc
                     parent[v] = e
                     heapq.heappush(heap, (nc, v))
+
+
+def _deferred(session: Session, e: EdgeKey, policy: EdgePolicy) -> bool:
+    """Whether the reused edge ``e`` is left out: outside the session's scope, and its starts
+    have changed, so that it would be rolled out again (``Learner.learn``'s ``scope``)."""
+    if session.scope is None or e in session.scope:
+        return False
+    hit = policy.estimates.get(session.job(e).estimate_key())
+    if hit is not None and hit[0] is session.factory:
+        return False
+    session.deferred.add(e)
+    return True
 
 
 def _pending(

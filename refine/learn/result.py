@@ -3,6 +3,7 @@ seeds."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -63,6 +64,22 @@ class LearnResult:
     #: (:func:`refine.learn.measure.measured`, when the learn call left them out)
     points: dict[EdgeKey, FloatArray] = field(default_factory=dict)
     horizons: dict[EdgeKey, int] = field(default_factory=dict)
+    #: the reused edges this call left out, and so the edges past them (``scope``)
+    deferred: frozenset[EdgeKey] = frozenset()
+
+    def completed_by(self, rest: LearnResult) -> LearnResult:
+        """``rest`` -- a learn call of the same graph that reused every policy of this one --
+        with this call's books: the timesteps and seconds of the edges trained here, as if the
+        edges this call left out had been estimated here."""
+        mine = [e for e in self.timesteps if e not in self.reused]
+        return dataclasses.replace(
+            rest,
+            timesteps={**rest.timesteps, **{e: self.timesteps[e] for e in mine}},
+            seconds={**rest.seconds, **{e: self.seconds.get(e, 0.0) for e in mine}},
+            reused=rest.reused - frozenset(mine),
+            eval_steps=self.eval_steps + rest.eval_steps,
+            total_seconds=self.total_seconds + rest.total_seconds,
+        )
 
     @property
     def estimates(self) -> dict[EdgeKey, float]:

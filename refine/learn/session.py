@@ -109,6 +109,9 @@ class Session:
         self.done: dict[EdgeKey, TrainedEdge] = {}
         #: roll the plan out end to end in :meth:`result` (else :func:`measure.measured` can)
         self.measure_path = True
+        #: the edges the caller needs (``Learner.learn``), and the reused ones left out
+        self.scope: frozenset[EdgeKey] | None = None
+        self.deferred: set[EdgeKey] = set()
 
     # ------------------------------------------------------------------ starts
     def set_starts(
@@ -437,4 +440,5 @@ class Session:
             shares=shares,
             points=points,
             horizons=horizons,
+            deferred=frozenset(self.deferred),
         )

@@ -21,6 +21,7 @@ from envs.types import BoolArray, FloatArray, TaskFn
 from refine.learn.callbacks import (
     CallbackList,
     Check,
+    StopAtBudget,
     TensorBoardChecks,
     TrainCallback,
     stopping_rules,
@@ -31,6 +32,10 @@ from refine.learn.ppo import ObsScaler, ScaledVecEnv, make_ppo
 from refine.learn.rollouts import EdgeRollouts
 from refine.learn.seeding import RngStreams
 from spectrl.graph import EdgeKey
+
+#: the share of an edge's timesteps a warm start may take before it counts as a bet lost: on
+#: 80 hops of four chains every warm start that reached its stop did so within 40k of 80k
+WARM_SHARE = 0.5
 
 
 class EdgeTrainer:
@@ -185,10 +190,14 @@ def best_of_restarts(
     returned, charged with the work of the others (PPO's outcome on one edge varies widely
     between seeds). A check at ``stop_at`` that its confirmation refuted is short of it. A
     warm start (:meth:`EdgeTrainer._try_warm`) that ends short of a ``stop_at`` is a bet lost:
-    the edge is trained once more from PPO's own initialisation, whatever it reached."""
+    the edge is trained once more from PPO's own initialisation, whatever it reached; the bet
+    gets ``WARM_SHARE`` of the edge's budget."""
     cfg = trainer.job.config
-    trainer.train(CallbackList([*stopping_rules(cfg), *callbacks]))
     warm = trainer.warm is not None and cfg.stop_at is not None
+    rules = stopping_rules(cfg)
+    if warm:  # a warm start that learns at all learns fast (docs/DESIGN.md §7e)
+        rules.append(StopAtBudget(int(cfg.edge_timesteps * WARM_SHARE)))
+    trainer.train(CallbackList([*rules, *callbacks]))
     for attempt in range(1, cfg.restarts + 1 + warm):
         if trainer.reached_stop or (trainer.best == 0.0 and not (warm and attempt == 1)):
             break
