@@ -228,6 +228,7 @@ class RefinementRun:
         if getattr(done, "deferred", None):  # the edges past its route, estimated now
             kw = self._kw(cand, trial.label, done)
             done = done.completed_by(self.learner.learn(cand.graph, self.factory, **kw))
+            trial.attempt.timesteps = done.total_timesteps  # what the whole call would train
         self.chain.add(cand.graph, cand.witness, trial.report, info)
         self.result = done
         if isinstance(self.result, LearnResult):  # its end-to-end runs, left out in training

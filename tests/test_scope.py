@@ -1,6 +1,8 @@
-"""A candidate is scored by its route alone: its learn call leaves out the reused edges past the
-route whose starts changed (``scope``), and only the accepted candidate has them estimated
-(``LearnResult.completed_by``). The run is the run that estimates every candidate's edges."""
+"""A candidate is scored by its route alone: its learn call leaves out the edges outside its
+scope that would cost work (``scope``), and only the accepted candidate has them estimated
+(``LearnResult.completed_by``). The run is the run that learns every candidate's whole graph:
+the same export, history, final result and accepted attempts; a rejected candidate may only
+have trained less."""
 
 from __future__ import annotations
 
@@ -46,4 +48,16 @@ def test_leaving_the_edges_past_a_candidate_out_changes_no_result(
     scoped = _run(tmp_path / "scoped")
     assert completed and all(completed)  # an accepted candidate had edges left out
     monkeypatch.setattr(dirl, "_deferred", lambda *a: False)  # every edge estimated
-    assert _run(tmp_path / "whole") == scoped
+    whole = _run(tmp_path / "whole")
+    assert whole[0] == scoped[0]  # the certified export
+    (a, s), (b, w) = (_books(scoped[1]), _books(whole[1]))
+    assert a == b  # everything but the rejected candidates' timesteps
+    assert all(x <= y for x, y in zip(s, w, strict=True))
+
+
+def _books(summary: dict[str, Any]) -> tuple[dict[str, Any], list[int]]:
+    """A summary without the rejected candidates' timesteps (and their total), and those."""
+    tried = summary["refinements_tried"]
+    rejected = [a.pop("timesteps") for a in tried if not a["accepted"]]
+    summary.pop("timesteps_trained")
+    return summary, rejected

@@ -56,10 +56,10 @@ class Learner(ABC):
         edges with fewer steps than the environment's horizon (RouteRefine's hops).
         ``end_to_end=False``: leave the plan's end-to-end runs to
         :func:`~refine.learn.measure.measured` (a candidate that may not be accepted).
-        ``scope``: the edges whose estimates the caller needs; DiRL leaves out a reused edge
-        outside it that would have to be rolled out again (its starts have changed), and the
-        edges only it leads to (``LearnResult.deferred``; a candidate's route is scored alone,
-        and only the accepted one is completed, :meth:`LearnResult.completed_by`)."""
+        ``scope``: the edges whose estimates the caller needs; DiRL leaves out an edge outside
+        it that would cost work (it has no policy to reuse, or its starts have changed), and
+        the edges only it leads to (``LearnResult.deferred``; a candidate's route is scored
+        alone, and only the accepted one is completed, :meth:`LearnResult.completed_by`)."""
         cfg = self.config if seed is None else self.config.replace(seed=seed)
         if salt:
             cfg = cfg.replace(salt=salt)

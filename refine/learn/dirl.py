@@ -60,11 +60,10 @@ class DiRL(Learner):
                 for v in sorted(g.successors(u))
                 if (u, v) in chained or (v not in finished and not ended)
             ]
+            edges = [e for e in edges if not _deferred(session, e, reuse.get(e))]
             session.train_ahead([e for e in edges if e not in reuse])
             for e in edges:
                 v = e[1]
-                if e in reuse and _deferred(session, e, reuse[e]):
-                    continue
                 if e in reuse:
                     session.reuse(e, reuse[e])
                 elif e not in session.done:
@@ -79,12 +78,13 @@ class DiRL(Learner):
                     heapq.heappush(heap, (nc, v))
 
 
-def _deferred(session: Session, e: EdgeKey, policy: EdgePolicy) -> bool:
-    """Whether the reused edge ``e`` is left out: outside the session's scope, and its starts
-    have changed, so that it would be rolled out again (``Learner.learn``'s ``scope``)."""
+def _deferred(session: Session, e: EdgeKey, policy: EdgePolicy | None) -> bool:
+    """Whether ``e`` is left out (``Learner.learn``'s ``scope``): outside the scope, and it
+    would cost work -- it has no policy to reuse, or its starts have changed, so that it would
+    be rolled out again."""
     if session.scope is None or e in session.scope:
         return False
-    hit = policy.estimates.get(session.job(e).estimate_key())
+    hit = None if policy is None else policy.estimates.get(session.job(e).estimate_key())
     if hit is not None and hit[0] is session.factory:
         return False
     session.deferred.add(e)

@@ -64,7 +64,7 @@ class LearnResult:
     #: (:func:`refine.learn.measure.measured`, when the learn call left them out)
     points: dict[EdgeKey, FloatArray] = field(default_factory=dict)
     horizons: dict[EdgeKey, int] = field(default_factory=dict)
-    #: the reused edges this call left out, and so the edges past them (``scope``)
+    #: the edges this call left out, and so the edges past them (``scope``)
     deferred: frozenset[EdgeKey] = frozenset()
 
     def completed_by(self, rest: LearnResult) -> LearnResult:
