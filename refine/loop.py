@@ -387,8 +387,7 @@ class RefinementRun:
         return self.executor.map([self.learner.job(g, self.factory, **kw) for g, kw in calls])
 
     def _kw(self, cand: Candidate, label: str, done: Any = None, scoped: bool = False) -> Any:
-        """A candidate's learn call (reusing ``done``'s policies too); ``scoped``: only the
-        estimates its route needs. Its end-to-end runs wait (refine)."""
+        """A candidate's learn call (with ``done``'s policies; ``scoped``: its route's edges)."""
         reuse = reusable(self.result, self.graph, cand.graph, cand.train)
         return {
             "reuse": reuse | (done.policies if done is not None else {}),
