@@ -19,9 +19,9 @@ attempt and accepted step (a run directory checkpoints there).
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 from envs.edge import EdgeEnvFactory
 from refine.attempts import AcceptedStep, Attempt, Trial
@@ -29,12 +29,14 @@ from refine.explore import ExploreConfig
 from refine.horizons import candidate_horizons, chain_horizons
 from refine.learn import LearnResult, edge_seed
 from refine.learn.measure import measured
-from refine.learn.plan import Switch, candidate_switch, chain_switches
-from refine.parallel import Executor, Job, JobFailed, SerialExecutor
+from refine.learn.plan import candidate_switch, chain_switches
+from refine.parallel import Executor, JobFailed, SerialExecutor
 from refine.procedures import Candidate, CannotRefine, Outcome, Params, candidates
+from refine.protocols import LearnerLike
 from refine.routing import explore_refine
 from refine.scoring import (
     baseline,
+    lowers,
     no_op,
     report,
     reusable,
@@ -72,35 +74,6 @@ class RefineConfig:
             raise AutoSpecError(f"max_refinements must be >= 0, got {self.max_refinements}")
         if self.retries < 0:
             raise AutoSpecError(f"retries must be >= 0, got {self.retries}")
-
-
-class LearnerLike(Protocol):
-    """What the loop needs of a learner (:class:`refine.learn.Learner`)."""
-
-    @property
-    def name(self) -> str: ...
-
-    def learn(
-        self,
-        graph: AbstractGraph,
-        factory: EdgeEnvFactory,
-        *,
-        reuse: Mapping[EdgeKey, Any] | None = None,
-        label: str | None = None,
-        switches: Sequence[Switch] = (),
-    ) -> LearnResult: ...
-
-    def job(
-        self,
-        graph: AbstractGraph,
-        factory: EdgeEnvFactory,
-        *,
-        reuse: Mapping[EdgeKey, Any] | None = None,
-        label: str | None = None,
-        switches: Sequence[Switch] = (),
-    ) -> Job[LearnResult]:
-        """The same learn call as a job for an executor (needed only with workers > 1)."""
-        ...
 
 
 class RunHooks:
@@ -224,19 +197,30 @@ class RefinementRun:
         for key in ("switch", "horizons"):  # the path policy needs them wherever it goes
             if key in cand.details:
                 info[key] = cand.details[key]
-        done = trial.result
-        if getattr(done, "deferred", None):  # the edges past its route, estimated now
-            kw = self._kw(cand, trial.label, done)
-            done = done.completed_by(self.learner.learn(cand.graph, self.factory, **kw))
-            trial.attempt.timesteps = done.total_timesteps  # what the whole call would train
+        done = self._complete(trial)
+        if (why := lowers(self.result, done)) is not None:
+            trial.attempt.accepted = False
+            trial.attempt.failure = f"refused once its whole graph was learned: {why}"
+            self.log(f"  {cand.procedure}: {trial.attempt.failure}")
+            self.hooks.on_attempt(self, trial.attempt)
+            return None
         self.chain.add(cand.graph, cand.witness, trial.report, info)
         self.result = done
-        if isinstance(self.result, LearnResult):  # its end-to-end runs, left out in training
-            self.result = measured(self.result, self.factory)
         self.steps.append(step)
         report(self.log, f"after step {step.index}", self.result)
         self.hooks.on_accept(self, step)
         return step
+
+    def _complete(self, trial: Trial) -> LearnResult:
+        """The chosen candidate's result on its whole graph, with its end-to-end runs."""
+        done = trial.result
+        if getattr(done, "deferred", None):  # the edges past its route, estimated now
+            kw = self._kw(trial.candidate, trial.label, done)
+            done = done.completed_by(self.learner.learn(trial.candidate.graph, self.factory, **kw))
+            trial.attempt.timesteps = done.total_timesteps  # what the whole call would train
+        if isinstance(done, LearnResult):  # its end-to-end runs, left out in training
+            done = measured(done, self.factory)
+        return done
 
     def _choose(self, e: EdgeKey) -> Trial | None:
         """The first verified candidate reaching ``p``, else the best one that improves ``e``."""

@@ -28,7 +28,7 @@ def route_success(
     route of parallel chains (``switch``) counts each chain by the share of runs it takes."""
     if switch:
         sw = switch[0]
-        shares = result.shares.get(sw.at, np.zeros(len(sw.chains)))
+        shares = result.shares.get(sw.key, np.zeros(len(sw.chains)))
         est = result.estimates
         chains = [
             math.prod(est.get((c[i], c[i + 1]), 0.0) for i in range(len(c) - 1)) for c in sw.chains
@@ -138,7 +138,7 @@ def could_beat(result: LearnResult, e: EdgeKey) -> bool:
     branch of a choice whose other branch already works better than it ever could)."""
     est = {k: 1.0 for k in result.graph.edges} | result.estimates | {e: 1.0}
     plan = result.plan
-    switches = {s.at: s for s in plan.switches} if plan is not None else {}
+    switches = plan.switches if plan is not None else []
     _, bound = best_plan(result.graph, est, switches, result.shares)
     return bound > result.product * (1 + 1e-9)
 
@@ -171,6 +171,27 @@ def reusable(
     return out
 
 
+def lowers(before: LearnResult, after: LearnResult) -> str | None:
+    """Why ``after`` (a completed candidate's result) is worse than ``before`` beyond sampling
+    error, or None: its measured end-to-end success's 95% interval wholly below today's
+    (without end-to-end runs: the best plans' bands, each edge at its Wilson bounds). A
+    candidate is judged by its own route; this catches one that lowers the plan as a whole (a
+    switch that took another route's start-state split, docs/DESIGN.md §7f). Refusing a
+    verified step is always sound: the chain stays as certified."""
+    if before.end_to_end is not None and after.end_to_end is not None:
+        what, now, new = "end-to-end success", before.end_to_end_ci, after.end_to_end_ci
+        p, q = before.end_to_end_p, after.end_to_end_p
+    else:
+        what, now, new = "best plan's product", before.product_ci, after.product_ci
+        p, q = before.product, after.product
+    if p > 0.0 and new[1] < now[0]:
+        return (
+            f"its {what} {q:.3f} [{new[0]:.3f}, {new[1]:.3f}] is below today's "
+            f"{p:.3f} [{now[0]:.3f}, {now[1]:.3f}]"
+        )
+    return None
+
+
 def report(log: Callable[[str], None], when: str, r: LearnResult) -> None:
     if not r.best_path:  # nothing was rolled out: no number, not 0.000 [0.000, 1.000]
         log(f"[{when}] no path with positive estimates yet; end-to-end success not measured")
@@ -179,7 +200,7 @@ def report(log: Callable[[str], None], when: str, r: LearnResult) -> None:
     plo, phi = r.product_ci
     path = " -> ".join(r.best_path)
     for sw in r.plan.switches if r.plan else []:
-        shares = ", ".join(f"{s:.2f}" for s in r.shares.get(sw.at, []))
+        shares = ", ".join(f"{s:.2f}" for s in r.shares.get(sw.key, []))
         path += f" (at {sw.at}: {len(sw.chains)} chains by start state, shares {shares})"
     log(
         f"[{when}] best path {path}; product of edge estimates {r.product:.3f} "

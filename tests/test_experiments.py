@@ -56,7 +56,8 @@ def test_branch_chain_quick(tmp_path: Path) -> None:
     branch_chain.main(["--quick", "--single", "--out", str(out)])
     (row,) = json.loads(out.read_text())["rows"]
     assert row["target"] == "quick" and row["edge"] == ["S", "T"] and len(row["groups"]) == 2
-    assert len(row["branched"]["shares"]["S"]) == 2
+    ((key, shares),) = row["branched"]["shares"].items()
+    assert key.startswith("S>") and len(shares) == 2
     for way in ("branched", "single"):
         res = row[way]
         assert 0.0 <= res["product"] <= 1.0 and res["timesteps"] > 0

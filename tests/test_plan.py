@@ -57,7 +57,7 @@ def test_a_switch_selects_by_the_nearest_anchor_and_round_trips() -> None:
     )
     assert sw.holds(g) and sw.edges == {("S", "A"), ("A", "T"), ("S", "B"), ("B", "T")}
     gone = g.replace(edges={k: r for k, r in g.edges.items() if k != ("B", "T")})
-    assert live_switches(g, [sw]) == {"S": sw} and live_switches(gone, [sw]) == {}
+    assert live_switches(g, [sw]) == [sw] and live_switches(gone, [sw]) == []
     steps = [{"info": {}}, {"info": {"switch": sw.to_json()}}]
     assert [s.chains for s in chain_switches(steps)] == [sw.chains]
     with pytest.raises(LearnError, match="finite points of one dimension"):
@@ -78,14 +78,14 @@ def test_a_switch_follows_a_later_refinement_of_its_chains() -> None:
     E = {k: r for k, r in g.edges.items() if k not in {("B", "T"), ("S", "A")}}
     E |= {("B", "W"): U, ("W", "T"): U, ("S", "V"): U, ("V", "A"): U}
     refined = AbstractGraph(2, V, E, "S", frozenset({"T"}))
-    live = live_switches(refined, [sw])["S"]
+    live = live_switches(refined, [sw])[0]
     assert live.chains == (("S", "V", "A", "T"), ("S", "B", "W", "T"))
     assert live.holds(refined)
     assert all(a is b for a, b in zip(live.anchors, sw.anchors, strict=True))
     assert sw.reattach(g) is sw
     # no way from B to T but the chain of A: the switch is gone, not rerouted through A
     cut = refined.replace(edges={k: r for k, r in E.items() if k != ("W", "T")} | {("B", "A"): U})
-    assert live_switches(cut, [sw]) == {}
+    assert live_switches(cut, [sw]) == []
 
 
 def test_a_switch_follows_a_pastrefine_split_of_a_chain_vertex() -> None:
@@ -97,22 +97,22 @@ def test_a_switch_follows_a_pastrefine_split_of_a_chain_vertex() -> None:
     E = {k: r for k, r in g.edges.items() if k != ("A", "T")}
     E |= {("S", "A*"): U, ("A*", "T"): U}
     split = AbstractGraph(2, V, E, "S", frozenset({"T"}))
-    live = live_switches(split, [sw])["S"]
+    live = live_switches(split, [sw])[0]
     assert live.chains == (("S", "A*", "T"), ("S", "B", "T")) and live.holds(split)
     # deeper in a chain: S -> B -> C -> T with C split into C*
     V2 = {**g.vertices, "C": _box(6, 6, 7, 7), "C*": _box(6, 6, 6.5, 7)}
     E2 = {k: r for k, r in g.edges.items() if k != ("B", "T")}
     E2 |= {("B", "C"): U, ("B", "C*"): U, ("C*", "T"): U}
     deep = Switch("S", (("S", "A", "T"), ("S", "B", "C", "T")), sw.anchors)
-    live = live_switches(AbstractGraph(2, V2, E2, "S", frozenset({"T"})), [deep])["S"]
+    live = live_switches(AbstractGraph(2, V2, E2, "S", frozenset({"T"})), [deep])[0]
     assert live.chains == (("S", "A", "T"), ("S", "B", "C*", "T"))
 
 
 def test_the_best_plan_takes_the_switch_only_when_its_shares_make_it_better() -> None:
     g, sw = _diamond()
     est = {("S", "A"): 0.9, ("A", "T"): 1.0, ("S", "B"): 0.8, ("B", "T"): 0.5, ("S", "T"): 0.6}
-    even = {"S": np.array([0.5, 0.5])}
-    plan, value = best_plan(g, est, {"S": sw}, even)
+    even = {sw.key: np.array([0.5, 0.5])}
+    plan, value = best_plan(g, est, [sw], even)
     assert plan is not None and plan.switches == [sw]
     assert value == pytest.approx(0.5 * 0.9 + 0.5 * 0.8 * 0.5)  # 0.65 > 0.6
     assert plan.main_path == ("S", "A", "T") and plan.depth == 2
@@ -120,11 +120,11 @@ def test_the_best_plan_takes_the_switch_only_when_its_shares_make_it_better() ->
     lower = {e: p - 0.1 for e, p in est.items()}
     assert plan_value(plan, lower, even) == pytest.approx(0.5 * 0.8 * 0.9 + 0.5 * 0.7 * 0.4)
     # most runs on the weaker chain: the direct edge is better
-    plan, value = best_plan(g, est, {"S": sw}, {"S": np.array([0.1, 0.9])})
+    plan, value = best_plan(g, est, [sw], {sw.key: np.array([0.1, 0.9])})
     assert plan is not None and plan.switches == [] and plan.main_path == ("S", "T")
     assert value == pytest.approx(0.6)
     # without a switch the plan is the best path
-    plan, value = best_plan(g, est, {}, {})
+    plan, value = best_plan(g, est, [], {})
     path, prod = best_path(g, est)
     assert plan is not None and plan.main_path == path and value == pytest.approx(prod)
 
@@ -132,8 +132,8 @@ def test_the_best_plan_takes_the_switch_only_when_its_shares_make_it_better() ->
 def test_edge_gains_weigh_a_chain_by_its_share() -> None:
     g, sw = _diamond()
     est = {("S", "A"): 0.9, ("A", "T"): 0.5, ("S", "B"): 0.9, ("B", "T"): 0.2, ("S", "T"): 0.0}
-    shares = {"S": np.array([0.9, 0.1])}
-    plan, value = best_plan(g, est, {"S": sw}, shares)
+    shares = {sw.key: np.array([0.9, 0.1])}
+    plan, value = best_plan(g, est, [sw], shares)
     assert plan is not None and plan.switches == [sw]
     gain = edge_gains(plan, est, shares)
     assert gain[("A", "T")] == pytest.approx(0.9 * 0.9 * 0.5)
@@ -147,7 +147,7 @@ def test_edge_gains_weigh_a_chain_by_its_share() -> None:
     assert weak_edges(res, 0.99, {})[:2] == [("A", "T"), ("B", "T")]  # type: ignore[arg-type]
     # along a path the gains order the edges as their estimates do
     line = {("S", "A"): 0.7, ("A", "T"): 0.4, ("S", "T"): 0.1}
-    path_plan, _ = best_plan(g, line, {}, {})
+    path_plan, _ = best_plan(g, line, [], {})
     assert path_plan is not None
     gain = edge_gains(path_plan, line, {})
     assert gain[("A", "T")] > gain[("S", "A")]
@@ -188,7 +188,7 @@ def test_end_to_end_runs_take_the_chain_their_start_selects() -> None:
     g, sw = _diamond()
     f = envs.edge_env_factory("dirl9", initial=g.vertices["S"])
     est = {**{e: 1.0 for e in g.edges}, ("S", "T"): 0.5}
-    plan, _ = best_plan(g, est, {"S": sw}, {"S": np.array([0.5, 0.5])})
+    plan, _ = best_plan(g, est, [sw], {sw.key: np.array([0.5, 0.5])})
     assert plan is not None and plan.switches == [sw]
     points = {e: np.asarray(g.vertices[e[1]].chebyshev()[0], np.float64) for e in g.edges}
     pols = {e: _Towards() for e in g.edges}
@@ -254,7 +254,7 @@ def test_a_learner_trains_each_chain_from_its_group_and_every_chain_to_the_end(
     # each first hop ran from its own group's start states only
     assert (res.rollouts[("S", "A")].starts[:, 0] < 4.0).all()
     assert (res.rollouts[("S", "B")].starts[:, 0] > 4.0).all()
-    assert res.shares["S"].sum() == pytest.approx(1.0) and res.shares["S"].min() > 0.2
+    assert res.shares[sw.key].sum() == pytest.approx(1.0) and res.shares[sw.key].min() > 0.2
     # the chain reaching T second is trained to T as well (sampled actions reach these boxes)
     reached = [h for h in ("A", "B") if res.rollouts[("S", h)].successes > 0]
     assert all((h, "T") in res.rollouts for h in reached)
@@ -396,3 +396,49 @@ def test_ties_go_first_to_the_edges_a_paper_procedure_can_refine() -> None:
     assert weak_edges(res, 0.99, {}) == [("S", "T"), ("A", "T"), ("S", "B")]  # type: ignore[arg-type]
     assert weak_edges(res, 0.99, {}, paper) == [("S", "T"), ("S", "B"), ("A", "T")]  # type: ignore[arg-type]
     assert sorted(asked) == [("A", "T"), ("S", "B")]  # an edge with no tie is not asked about
+
+
+def _two_routes() -> tuple[AbstractGraph, Switch, Switch]:
+    """The diamond with a second route out of S: S -> C -> M and S -> D -> M, then M -> T;
+    a switch on each route (RouteRefine's branches to T, and later ones to M)."""
+    g, to_t = _diamond()
+    U = Region.universe(2)
+    V = {**g.vertices, "C": _box(1, 3, 2, 4), "D": _box(6, 3, 7, 4), "M": _box(3, 3, 4, 4)}
+    E = {**g.edges, ("S", "C"): U, ("C", "M"): U, ("S", "D"): U, ("D", "M"): U, ("M", "T"): U}
+    to_m = Switch("S", (("S", "C", "M"), ("S", "D", "M")), to_t.anchors)
+    return AbstractGraph(2, V, E, "S", frozenset({"T"})), to_t, to_m
+
+
+def test_a_vertex_keeps_a_switch_per_route_and_the_plan_picks_among_them() -> None:
+    g, to_t, to_m = _two_routes()
+    # branches to M beside the branches to T: both live; new branches to T replace the old
+    assert live_switches(g, [to_t, to_m]) == [to_t, to_m] and to_t.key != to_m.key
+    again = Switch("S", to_t.chains[::-1], to_t.anchors[::-1])
+    assert live_switches(g, [to_t, to_m, again]) == [to_m, again]
+    est = {e: 1.0 for e in g.edges} | {("S", "A"): 0.9, ("S", "B"): 0.5, ("S", "T"): 0.0}
+    shares = {to_t.key: np.array([0.5, 0.5]), to_m.key: np.array([0.5, 0.5])}
+    # the route to T at 0.7; to M at 0.95 (the first hops from their own groups only)
+    plan, value = best_plan(g, est | {("S", "C"): 0.95, ("S", "D"): 0.95}, [to_t, to_m], shares)
+    assert plan is not None and plan.switches == [to_m] and value == pytest.approx(0.95)
+    plan, value = best_plan(g, est | {("S", "C"): 0.5, ("S", "D"): 0.5}, [to_t, to_m], shares)
+    assert plan is not None and plan.switches == [to_t] and value == pytest.approx(0.7)
+    # a chain's first hop is never a way for all of S's runs, whichever switch it is in
+    plan, value = best_plan(g, est | {("S", "C"): 0.0, ("S", "D"): 0.0}, [to_t, to_m], {})
+    assert plan is None and value == 0.0
+
+
+def test_each_chain_starts_from_its_group_beside_another_routes_switch() -> None:
+    from refine.learn.session import Session
+    from tests.test_learn import tiny_config
+
+    g, to_t, to_m = _two_routes()
+    f = envs.edge_env_factory("dirl9", initial=g.vertices["S"])
+    s = Session("dirl", g, f, tiny_config(), [to_t, to_m])
+    s.starts["S"] = np.array([[1.5, 1.5]] * 3 + [[6.5, 1.5]])
+    for head, left in (("A", True), ("B", False), ("C", True), ("D", False)):
+        pool = s.job(("S", head)).pool
+        assert pool is not None and ((pool[:, 0] < 4.0) == left).all(), head
+    assert {k: v.tolist() for k, v in s.shares().items()} == {
+        to_t.key: [0.75, 0.25],
+        to_m.key: [0.75, 0.25],
+    }

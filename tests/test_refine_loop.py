@@ -11,7 +11,7 @@ import pytest
 
 import refine.loop as loop
 from refine.horizons import chain_horizons
-from refine.learn.plan import Plan
+from refine.learn.plan import Plan, Switch
 from refine.loop import RefineConfig, autospec
 from refine.procedures import Candidate
 from spectrl.errors import AutoSpecError
@@ -43,6 +43,7 @@ class FakeResult:
     product_ci: tuple[float, float] = (0.0, 1.0)
     end_to_end_p: float = 0.0
     end_to_end_ci: tuple[float, float] = (0.0, 1.0)
+    end_to_end: Any = None
     total_timesteps: int = 0
     total_seconds: float = 0.0
     shares: dict[str, Any] = field(default_factory=dict)
@@ -247,7 +248,8 @@ def test_an_accepted_branch_step_records_its_switch_and_later_learning_gets_it(
         est = {k: (0.6 if k[0] == "START" and ".b2." in k[1] else 1.0) for k in graph.edges}
         rollouts = {k: FakeRollouts(p) for k, p in est.items()}
         path = (cand.details["switch"]["chains"][0][0], *cand.details["switch"]["chains"][0][1:])
-        return FakeResult(graph, rollouts, path, shares={"START": np.array([0.75, 0.25])})
+        key = Switch.from_json(cand.details["switch"]).key
+        return FakeResult(graph, rollouts, path, shares={key: np.array([0.75, 0.25])})
 
     run = autospec(g, object(), Learner(outcome), RefineConfig(max_refinements=1), lambda s: None)  # type: ignore[arg-type]
     assert [s.procedure for s in run.steps] == ["route_refine"]
@@ -320,3 +322,39 @@ def test_a_retry_round_tries_every_weak_edge_again_from_new_seeds(
 def test_retries_are_counted_in_a_run_and_never_below_zero() -> None:
     with pytest.raises(AutoSpecError, match="retries must be >= 0, got -1"):
         RefineConfig(retries=-1)
+
+
+@pytest.mark.parametrize(("after", "hi", "kept"), [(0.30, 0.33, False), (0.75, 0.78, True)])
+def test_a_step_whose_whole_graph_does_worse_beyond_doubt_is_refused(
+    monkeypatch: pytest.MonkeyPatch, after: float, hi: float, kept: bool
+) -> None:
+    """Its route reaches p, but measured end to end it lowers today's 0.80 [0.77, 0.83] (its
+    interval wholly below): refused, the chain stays as it was; intervals that overlap (lower
+    by chance, perhaps): accepted."""
+    g = _graph()
+    e = ("START", "GOAL")
+    V = dict(g.vertices)
+    V["GOAL"] = Region.box([8, 8], [9, 10])
+    good = Candidate(
+        "reach_refine", e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), "smaller goal"
+    )
+    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [good])
+
+    def outcome(graph: AbstractGraph) -> FakeResult:
+        p, ci = (0.8, (0.77, 0.83)) if graph is g else (after, (after - 0.03, hi))
+        ro = FakeRollouts(0.5 if graph is g else 1.0)
+        return FakeResult(
+            graph, {e: ro}, ("START", "GOAL"), end_to_end_p=p, end_to_end_ci=ci, end_to_end=object()
+        )
+
+    logs: list[str] = []
+    run = autospec(g, object(), FakeLearner(outcome), RefineConfig(max_refinements=1), logs.append)  # type: ignore[arg-type]
+    (att,) = run.attempts
+    assert att.verified and att.p_after == 1.0 and att.accepted == kept
+    assert len(run.chain.steps) == int(kept) and (run.result.end_to_end_p == after) == kept
+    if not kept:
+        assert (
+            att.failure is not None
+            and "0.300 [0.270, 0.330] is below today's 0.800 [0.770, 0.830]" in att.failure
+        )
+        assert any("refused once its whole graph was learned" in line for line in logs)

@@ -36,9 +36,9 @@ class DiRL(Learner):
         finished: set[str] = set()
         heap: list[tuple[float, str]] = [(0.0, g.source)]
         session.set_starts(g.source, None)
-        chained = {e for sw in session.switches.values() for e in sw.edges}
+        chained = {e for sw in session.switches for e in sw.edges}
         on_chain = {a for a, _ in chained}
-        joins = {} if session.replays else chain_joins(session.switches.values())
+        joins = {} if session.replays else chain_joins(session.switches)
         ended = False  # a final vertex was popped: only the chains are finished
         while heap:
             c, u = heapq.heappop(heap)

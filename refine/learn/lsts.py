@@ -62,7 +62,7 @@ class LSTS(Learner):
         q: dict[EdgeKey, float] = {}
         last: dict[EdgeKey, float] = {}
         # a switch's chains each serve their own runs: all are trained to their ends
-        chained = {e for sw in session.switches.values() for e in sw.edges}
+        chained = {e for sw in session.switches for e in sw.edges}
         closed: set[EdgeKey] = set()
 
         def learn_vertex(e: EdgeKey) -> None:

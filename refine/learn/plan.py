@@ -62,6 +62,15 @@ class Switch:
         return tuple(c[1] for c in self.chains)
 
     @property
+    def key(self) -> str:
+        """Names the switch among those at its vertex (its chains' first hops are its own)."""
+        return f"{self.at}>{','.join(self.heads)}"
+
+    @property
+    def ends(self) -> frozenset[str]:
+        return frozenset(c[-1] for c in self.chains)
+
+    @property
     def edges(self) -> set[EdgeKey]:
         return {(c[i], c[i + 1]) for c in self.chains for i in range(len(c) - 1)}
 
@@ -177,13 +186,15 @@ def candidate_switch(cand: Any) -> list[Switch]:
     return [] if doc is None else [Switch.from_json(doc, f"{cand.procedure}: switch")]
 
 
-def live_switches(graph: AbstractGraph, switches: Sequence[Switch]) -> dict[str, Switch]:
+def live_switches(graph: AbstractGraph, switches: Sequence[Switch]) -> list[Switch]:
     """The switches whose chains are still paths of ``graph`` (re-attached where a later
-    step refined one of their edges: :meth:`Switch.reattach`), by vertex (a later one wins)."""
-    out = {}
+    step refined one of their edges: :meth:`Switch.reattach`). A vertex keeps one switch per
+    route: a later switch replaces one at its vertex whose chains end where its own do, and
+    sits beside one whose chains go elsewhere (branches to ``M1`` and, later, to ``M2``)."""
+    out: list[Switch] = []
     for s in switches:
         if (live := s.reattach(graph)) is not None:
-            out[s.at] = live
+            out = [o for o in out if o.at != live.at or o.ends != live.ends] + [live]
     return out
 
 
@@ -306,7 +317,7 @@ def _value(
     """The value of going on from ``u`` by ``choice`` (an out-edge's head or a switch)."""
     if isinstance(choice, str):
         return est.get((u, choice), 0.0) * value.get(choice, 0.0)
-    w = shares.get(u, np.zeros(len(choice.chains)))
+    w = shares.get(choice.key, np.zeros(len(choice.chains)))
     return sum(
         float(s) * est.get((u, h), 0.0) * value.get(h, 0.0)
         for s, h in zip(w, choice.heads, strict=True)
@@ -316,16 +327,19 @@ def _value(
 def best_plan(
     graph: AbstractGraph,
     estimates: Mapping[EdgeKey, float],
-    switches: Mapping[str, Switch],
+    switches: Sequence[Switch],
     shares: Mapping[str, FloatArray],
 ) -> tuple[Plan | None, float]:
     """The plan maximising its value (``(None, 0.0)`` if no final vertex can be reached with
-    positive estimates). ``shares[u]``: the share of ``u``'s start states each chain of the
-    switch at ``u`` takes. A chain's first edge is no option on its own: its estimate is
+    positive estimates). ``shares[sw.key]``: the share of ``sw.at``'s start states each chain
+    of ``sw`` takes. A chain's first edge is no option on its own: its estimate is
     conditional on its group."""
     order = graph.topological_order()
     if order is None:
         raise LearnError(f"the graph has a cycle {graph.find_cycle()}; abstract graphs are DAGs")
+    at: dict[str, list[Switch]] = {}
+    for sw in switches:
+        at.setdefault(sw.at, []).append(sw)
     value: dict[str, float] = {}
     step: dict[str, str | Switch] = {}
     for u in reversed(order):
@@ -333,11 +347,11 @@ def best_plan(
             value[u] = 1.0
             continue
         best, pick = 0.0, None
-        sw = switches.get(u)
+        here = at.get(u, [])
         # a chain's first edge is estimated from its own group only: never a way for all runs
-        heads = set(sw.heads) if sw else set()
+        heads = {h for sw in here for h in sw.heads}
         singles = [v for v in sorted(graph.successors(u)) if v not in heads]
-        choices: list[str | Switch] = [*singles, *([sw] if sw else [])]
+        choices: list[str | Switch] = [*singles, *here]
         for choice in choices:
             val = _value(u, choice, estimates, value, shares)
             if val > best * (1 + 1e-12):
@@ -394,7 +408,9 @@ def edge_gains(
         u = todo.pop()
         out = [(a, h) for a, h in edges if a == u]
         nxt = plan.step.get(u)
-        w = shares.get(u, np.zeros(len(out))) if isinstance(nxt, Switch) else np.ones(len(out))
+        w = np.ones(len(out))
+        if isinstance(nxt, Switch):
+            w = shares.get(nxt.key, np.zeros(len(out)))
         for (_, h), share in zip(out, w, strict=True):
             p, took = estimates.get((u, h), 0.0), reach.get(u, 0.0) * float(share)
             gains[(u, h)] = took * (1.0 - p) * value.get(h, 0.0)

@@ -102,7 +102,7 @@ class LearnResult:
             "learner": self.learner,
             "best_path": None if self.best_path is None else list(self.best_path),
             "switches": [
-                {**s.to_json(), "shares": self.shares.get(s.at, np.zeros(0)).round(4).tolist()}
+                {**s.to_json(), "shares": self.shares.get(s.key, np.zeros(0)).round(4).tolist()}
                 for s in (self.plan.switches if self.plan else [])
             ],
             "product": self.product,

@@ -71,7 +71,7 @@ class Session:
             raise LearnError(f"the graph has a cycle {graph.find_cycle()}")
         self.learner = learner
         self.graph = graph
-        #: per vertex, the switch whose chains its runs take by their state (§7b)
+        #: the switches whose chains runs take by their state (§7b), at most one per route
         self.switches = live_switches(graph, switches)
         self.factory = factory
         self.config = config
@@ -174,9 +174,9 @@ class Session:
         u = edge[0]
         source = u == self.graph.source
         pool = None if source else self.starts[u]
-        sw = self.switches.get(u)
-        if sw is not None and edge[1] in sw.heads:
-            pool = self.branch_pool(sw, edge[1])
+        for sw in self.switches:
+            if sw.at == u and edge[1] in sw.heads:
+                pool = self.branch_pool(sw, edge[1])
         return EdgeJob(
             edge,
             self.task(edge),
@@ -204,7 +204,7 @@ class Session:
 
     def shares(self) -> dict[str, FloatArray]:
         """Per switch, the share of its vertex's start states each chain takes."""
-        return {u: sw.shares(self.starts[u]) for u, sw in self.switches.items() if u in self.starts}
+        return {s.key: s.shares(self.starts[s.at]) for s in self.switches if s.at in self.starts}
 
     # ------------------------------------------------------------------ edges
     def trainer(self, edge: EdgeKey) -> EdgeTrainer:
