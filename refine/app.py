@@ -347,7 +347,7 @@ def _reevaluate(ctx: _Run, ckpt: Checkpoint) -> LearnResult:
     ):
         LOG.warning(
             "the re-evaluation gives end-to-end %.3f, product %.3f where the checkpoint has "
-            "%.3f, %.3f (another torch, numpy or --threads?); the run goes on from these",
+            "%.3f, %.3f (other code, torch, numpy or --threads?); the run goes on from these",
             result.end_to_end_p,
             result.product,
             last["end_to_end"],

@@ -394,3 +394,45 @@ def test_the_out_edges_of_a_vertex_train_at_once_with_the_serial_results(tmp_pat
         tb = tmp_path / d / "tensorboard" / "coarse"
         assert sorted(p.name for p in tb.iterdir()) == ["START-to-MID1", "START-to-MID2", "learner"]
         assert list((tb / "START-to-MID2").glob("events.out.tfevents.*"))
+
+
+def test_the_hops_of_parallel_chains_train_at_once_with_the_serial_results(
+    pool: ProcessExecutor, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two chains of two hops: once S is expanded, the second chain's hop trains beside the
+    first's (its every way in is done), and DiRL's books are the serial search's."""
+    import numpy as np
+    from test_learn import tiny_config
+
+    import envs
+    from refine.learn import get_learner
+    from refine.learn.plan import Switch
+    from refine.learn.session import Session
+    from spectrl.graph import AbstractGraph
+
+    U = Region.universe(2)
+    src = Region(2, Region.box([1, 1], [2, 2]).pieces + Region.box([6, 1], [7, 2]).pieces)
+    V = {
+        "S": src,
+        "A": Region.box([0.5, 2.5], [2.5, 4.5]),
+        "B": Region.box([5.5, 2.5], [7.5, 4.5]),
+        "T": Region.box([0.5, 4.0], [7.5, 7.5]),
+    }
+    E = {("S", "A"): U, ("A", "T"): U, ("S", "B"): U, ("B", "T"): U}
+    g = AbstractGraph(2, V, E, "S", frozenset({"T"}))
+    sw = Switch("S", (("S", "A", "T"), ("S", "B", "T")), ([[1.5, 1.5]], [[6.5, 1.5]]))
+    f = envs.edge_env_factory("dirl9", initial=src)
+    batches: list[list[Any]] = []
+    ahead = Session.train_ahead
+    monkeypatch.setattr(
+        Session, "train_ahead", lambda s, edges: (batches.append(list(edges)), ahead(s, edges))[1]
+    )
+    cfg = tiny_config(edge_horizon=40, edge_timesteps=1024, deterministic=False)
+    one = get_learner("dirl", cfg).learn(g, f, switches=[sw], seed=0)
+    two = get_learner("dirl", cfg).learn(g, f, switches=[sw], seed=0, executor=pool)
+    # the second chain's hop beside the first's, and nothing trained twice
+    assert batches[3:] == [[("S", "A"), ("S", "B")], [("B", "T"), ("A", "T")], []]
+    assert one.history == two.history and one.timesteps == two.timesteps
+    for e, ro in one.rollouts.items():
+        assert np.array_equal(ro.success, two.rollouts[e].success), e
+        assert np.array_equal(ro.starts, two.rollouts[e].starts), e

@@ -61,7 +61,10 @@ class DiRL(Learner):
                 if (u, v) in chained or (v not in finished and not ended)
             ]
             edges = [e for e in edges if not _deferred(session, e, reuse.get(e))]
-            session.train_ahead([e for e in edges if e not in reuse])
+            now = list(edges)
+            if session.executor is not None:  # chain hops out of other vertices, at once
+                now += _beside(session, heap, finished, parent, chained, joins, reuse)
+            session.train_ahead([e for e in now if e not in reuse and e not in session.done])
             for e in edges:
                 v = e[1]
                 if e in reuse:
@@ -76,6 +79,35 @@ class DiRL(Learner):
                     cost[v] = nc
                     parent[v] = e
                     heapq.heappush(heap, (nc, v))
+
+
+def _beside(
+    session: Session,
+    heap: list[tuple[float, str]],
+    finished: set[str],
+    parent: dict[str, EdgeKey],
+    chained: set[EdgeKey],
+    joins: dict[str, list[ChainRef]],
+    reuse: dict[EdgeKey, EdgePolicy],
+) -> list[EdgeKey]:
+    """The chain hops that can train now beside the popped vertex's edges, on the executor's
+    other workers: the hops out of chain vertices waiting in the heap whose every way in is
+    done, so that their best incoming edge, start states and seeds are the ones the serial
+    search gives them when it pops them (it pops every chain vertex: chains are all trained).
+    Their starts are set now, to those values; the pops stay in order, so the books are the
+    serial run's."""
+    g, out, seen = session.graph, [], set(finished)
+    for _, w in sorted(heap):
+        if w in seen or w in joins or w in g.finals:
+            continue
+        seen.add(w)
+        nxt = [(w, v) for v in g.successors(w) if (w, v) in chained]
+        ready = all(a in finished for a in g.predecessors(w))
+        if not ready or not nxt or any(e in session.done or e in session.rollouts for e in nxt):
+            continue
+        session.set_starts(w, _starts_at(session, w, parent[w], joins), parent[w])
+        out += [e for e in nxt if not _deferred(session, e, reuse.get(e))]
+    return out
 
 
 def _deferred(session: Session, e: EdgeKey, policy: EdgePolicy | None) -> bool:
