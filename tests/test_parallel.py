@@ -436,3 +436,36 @@ def test_the_hops_of_parallel_chains_train_at_once_with_the_serial_results(
     for e, ro in one.rollouts.items():
         assert np.array_equal(ro.success, two.rollouts[e].success), e
         assert np.array_equal(ro.starts, two.rollouts[e].starts), e
+
+
+def test_a_scoped_learn_call_in_a_worker_leaves_out_what_it_would_leave_out_here(
+    pool: ProcessExecutor,
+) -> None:
+    """A candidate's call names its scope; a reused edge outside it whose starts are those of
+    an estimate it has is no work here, so it is kept, in a worker as in this process (the
+    policy travels without its estimates, but with which ones it has)."""
+    from test_learn import tiny_config
+
+    import envs
+    from refine.learn import get_learner
+    from spectrl.graph import AbstractGraph
+
+    U = Region.universe(2)
+    V = {
+        "S": Region.box([1, 1], [2, 2]),
+        "A": Region.box([0.5, 2.5], [2.5, 4.5]),
+        "T": Region.box([0.5, 4.0], [3.5, 7.5]),
+    }
+    g = AbstractGraph(2, V, {("S", "A"): U, ("A", "T"): U}, "S", frozenset({"T"}))
+    f = envs.edge_env_factory("dirl9", initial=V["S"])
+    cfg = tiny_config(edge_horizon=40, edge_timesteps=1024, deterministic=False)
+    learner = get_learner("dirl", cfg)
+    first = learner.learn(g, f)
+    assert first.rollouts[("S", "A")].successes > 0  # A is reached: its out-edge is learned
+    kw: dict[str, Any] = {"reuse": {("S", "A"): first.policies[("S", "A")]}, "scope": {("A", "T")}}
+    here = learner.learn(g, f, salt="again", **kw)
+    (there,) = pool.map([learner.job(g, f, salt="again", **kw)])
+    assert here.deferred == there.deferred == frozenset()
+    assert set(here.rollouts) == set(there.rollouts) == {("S", "A"), ("A", "T")}
+    for e, ro in here.rollouts.items():
+        assert (ro.success == there.rollouts[e].success).all(), e

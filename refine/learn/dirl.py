@@ -116,9 +116,8 @@ def _deferred(session: Session, e: EdgeKey, policy: EdgePolicy | None) -> bool:
     be rolled out again."""
     if session.scope is None or e in session.scope:
         return False
-    hit = None if policy is None else policy.estimates.get(session.job(e).estimate_key())
-    if hit is not None and hit[0] is session.factory:
-        return False
+    if policy is not None and session.job(e).estimate_key() in policy.estimates:
+        return False  # its starts are those of an estimate it has: no work here
     session.deferred.add(e)
     return True
 

@@ -116,8 +116,9 @@ class EdgePolicy:
     def __getstate__(self) -> dict[str, Any]:
         # An SB3 model holds its training env (closures, simulators); a policy travels as the
         # model's own zip, so jobs can go to worker processes.
-        # the estimates hold their factory: not for worker processes
-        state: dict[str, Any] = {**self.__dict__, "estimates": {}}
+        # the estimates hold their factory, which stays here; which estimates are known goes
+        # along (DiRL's scope asks it: a worker must leave out the edges this process would)
+        state: dict[str, Any] = {**self.__dict__, "estimates": dict.fromkeys(self.estimates)}
         buf = io.BytesIO()
         self.model.save(buf, exclude=["env"])
         state["model"] = buf.getvalue()
