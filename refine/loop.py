@@ -361,10 +361,12 @@ class RefinementRun:
         return _Pending(cand, rep, att, f"step{step}.{i + 1}-{cand.procedure}")
 
     def _train(self, todo: list[_Pending]) -> list[LearnResult | JobFailed]:
-        """Train the verified candidates: here, one after another, or as jobs on the executor.
-        Each is scored by its route alone, so the edges past it wait (``scope``)."""
+        """Train the verified candidates: here, one after another, or as jobs on the executor;
+        a candidate alone is trained here, where its learner has the executor for its edges
+        (a route's parallel chains). Each is scored by its route alone, so the edges past it
+        wait (``scope``)."""
         calls = [(p.cand.graph, self._kw(p.cand, p.label, scoped=True)) for p in todo]
-        if self.executor is None or isinstance(self.executor, SerialExecutor):
+        if self.executor is None or isinstance(self.executor, SerialExecutor) or len(todo) == 1:
             return [self.learner.learn(g, self.factory, **kw) for g, kw in calls]
         if len(todo) > 1:
             self.log(f"  training {len(todo)} candidates at once on {self.executor.describe()}")
