@@ -399,8 +399,9 @@ def test_the_out_edges_of_a_vertex_train_at_once_with_the_serial_results(tmp_pat
 def test_the_hops_of_parallel_chains_train_at_once_with_the_serial_results(
     pool: ProcessExecutor, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Two chains of two hops: once S is expanded, the second chain's hop trains beside the
-    first's (its every way in is done), and DiRL's books are the serial search's."""
+    """Two chains of three hops: the chains advance side by side, one hop each per batch
+    (a hop's vertex is ready once the hop into it was trained ahead and succeeded), nothing
+    is trained twice, and DiRL's books are the serial search's."""
     import numpy as np
     from test_learn import tiny_config
 
@@ -415,23 +416,32 @@ def test_the_hops_of_parallel_chains_train_at_once_with_the_serial_results(
     V = {
         "S": src,
         "A": Region.box([0.5, 2.5], [2.5, 4.5]),
+        "A2": Region.box([0.5, 3.5], [2.5, 5.5]),
         "B": Region.box([5.5, 2.5], [7.5, 4.5]),
+        "B2": Region.box([5.5, 3.5], [7.5, 5.5]),
         "T": Region.box([0.5, 4.0], [7.5, 7.5]),
     }
-    E = {("S", "A"): U, ("A", "T"): U, ("S", "B"): U, ("B", "T"): U}
+    chains = (("S", "A", "A2", "T"), ("S", "B", "B2", "T"))
+    E = {(c[i], c[i + 1]): U for c in chains for i in range(3)}
     g = AbstractGraph(2, V, E, "S", frozenset({"T"}))
-    sw = Switch("S", (("S", "A", "T"), ("S", "B", "T")), ([[1.5, 1.5]], [[6.5, 1.5]]))
+    sw = Switch("S", chains, ([[1.5, 1.5]], [[6.5, 1.5]]))
     f = envs.edge_env_factory("dirl9", initial=src)
-    batches: list[list[Any]] = []
+    batches: list[set[Any]] = []
     ahead = Session.train_ahead
     monkeypatch.setattr(
-        Session, "train_ahead", lambda s, edges: (batches.append(list(edges)), ahead(s, edges))[1]
+        Session, "train_ahead", lambda s, edges: (batches.append(set(edges)), ahead(s, edges))[1]
     )
-    cfg = tiny_config(edge_horizon=40, edge_timesteps=1024, deterministic=False)
+    cfg = tiny_config(edge_horizon=40, edge_timesteps=2048, deterministic=False)
     one = get_learner("dirl", cfg).learn(g, f, switches=[sw], seed=0)
+    batches.clear()
     two = get_learner("dirl", cfg).learn(g, f, switches=[sw], seed=0, executor=pool)
-    # the second chain's hop beside the first's, and nothing trained twice
-    assert batches[3:] == [[("S", "A"), ("S", "B")], [("B", "T"), ("A", "T")], []]
+    assert all(r.successes > 0 for r in one.rollouts.values())  # every hop is reached
+    trained = [b for b in batches if len(b) > 1]
+    assert trained == [
+        {("S", "A"), ("S", "B")},
+        {("A", "A2"), ("B", "B2")},
+        {("A2", "T"), ("B2", "T")},
+    ]
     assert one.history == two.history and one.timesteps == two.timesteps
     for e, ro in one.rollouts.items():
         assert np.array_equal(ro.success, two.rollouts[e].success), e

@@ -91,22 +91,35 @@ def _beside(
     reuse: dict[EdgeKey, EdgePolicy],
 ) -> list[EdgeKey]:
     """The chain hops that can train now beside the popped vertex's edges, on the executor's
-    other workers: the hops out of chain vertices waiting in the heap whose every way in is
-    done, so that their best incoming edge, start states and seeds are the ones the serial
-    search gives them when it pops them (it pops every chain vertex: chains are all trained).
-    Their starts are set now, to those values; the pops stay in order, so the books are the
-    serial run's."""
+    other workers: one per chain, the first not yet trained. A chain vertex is ready when the
+    edge the serial search will enter it by is known -- it waits in the heap with every way
+    in done, or its one way in was trained ahead and succeeded -- so its start states and
+    seeds are those the search gives it when it pops it (it pops every chain vertex: chains
+    are all trained). Their starts are set now, to those values; the pops and books stay in
+    the serial order."""
     g, out, seen = session.graph, [], set(finished)
-    for _, w in sorted(heap):
+    # the heap's vertices, and the heads of edges trained ahead out of finished ones (the
+    # popped vertex's, booked after this)
+    todo = [w for _, w in sorted(heap)] + sorted(v for a, v in session.done if a in finished)
+    while todo:
+        w = todo.pop(0)
         if w in seen or w in joins or w in g.finals:
             continue
         seen.add(w)
-        nxt = [(w, v) for v in g.successors(w) if (w, v) in chained]
-        ready = all(a in finished for a in g.predecessors(w))
-        if not ready or not nxt or any(e in session.done or e in session.rollouts for e in nxt):
+        ins = g.predecessors(w)
+        pending = [(a, w) for a in ins if (a, w) in session.done]
+        if len(ins) == 1 and pending and session.done[pending[0]].rollouts.successes > 0:
+            via = pending[0]
+        elif not pending and w in parent and all(a in finished for a in ins):
+            via = parent[w]
+        else:
             continue
-        session.set_starts(w, _starts_at(session, w, parent[w], joins), parent[w])
-        out += [e for e in nxt if not _deferred(session, e, reuse.get(e))]
+        session.set_starts(w, _starts_at(session, w, via, joins), via)
+        for e in ((w, v) for v in g.successors(w) if (w, v) in chained):
+            if e in session.done:  # trained ahead: its head can be ready in turn
+                todo.append(e[1])
+            elif e not in session.rollouts and not _deferred(session, e, reuse.get(e)):
+                out.append(e)
     return out
 
 
@@ -149,4 +162,5 @@ def _starts_at(
         mixed = arrivals(refs, session.rollouts, session.starts, session.config.n_eval, rng)
         if mixed is not None:
             return mixed
-    return session.rollouts[via].reached_states
+    ahead = session.done.get(via)  # trained ahead, not booked yet (:func:`_beside`)
+    return (ahead.rollouts if ahead is not None else session.rollouts[via]).reached_states

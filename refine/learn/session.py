@@ -276,6 +276,7 @@ class Session:
         if edge in self.done:
             done = self.done.pop(edge)
             self.global_steps += done.timesteps
+            self._remember(self.job(edge), done)  # as a trainer's here: later calls reuse it
         elif edge in self.trainers:
             tr = self.trainers.pop(edge)
             done = finish(tr)
