@@ -106,6 +106,7 @@ def _beside(
         if w in seen or w in joins or w in g.finals:
             continue
         seen.add(w)
+        nxt = [(w, v) for v in g.successors(w) if (w, v) in chained]
         ins = g.predecessors(w)
         pending = [(a, w) for a in ins if (a, w) in session.done]
         if len(ins) == 1 and pending and session.done[pending[0]].rollouts.successes > 0:
@@ -114,8 +115,10 @@ def _beside(
             via = parent[w]
         else:
             continue
+        if not nxt:  # off every chain: the search may never pop it, so its starts wait
+            continue
         session.set_starts(w, _starts_at(session, w, via, joins), via)
-        for e in ((w, v) for v in g.successors(w) if (w, v) in chained):
+        for e in nxt:
             if e in session.done:  # trained ahead: its head can be ready in turn
                 todo.append(e[1])
             elif e not in session.rollouts and not _deferred(session, e, reuse.get(e)):
