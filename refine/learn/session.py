@@ -257,11 +257,12 @@ class Session:
         jobs = [
             Job(f"{a}->{b}", train_edge_job, (self.job((a, b)), factory, log_dir)) for a, b in edges
         ]
-        for e, done in zip(edges, self.executor.map(jobs), strict=True):
+        for e, job, done in zip(edges, jobs, self.executor.map(jobs), strict=True):
             if isinstance(done, JobFailed):
                 raise LearnError(f"training edge {e[0]} -> {e[1]} failed: {done}")
             self.done[e] = done
             self.policies[e] = done.policy
+            self._remember(job.args[0], done)  # as a trainer's here: later calls reuse it
 
     def _count(self, edge: EdgeKey, tr: EdgeTrainer, done: int) -> None:
         self.timesteps[edge] = tr.timesteps
@@ -276,7 +277,6 @@ class Session:
         if edge in self.done:
             done = self.done.pop(edge)
             self.global_steps += done.timesteps
-            self._remember(self.job(edge), done)  # as a trainer's here: later calls reuse it
         elif edge in self.trainers:
             tr = self.trainers.pop(edge)
             done = finish(tr)
