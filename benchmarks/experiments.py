@@ -67,6 +67,23 @@ def _range(text: str) -> list[int]:
     return out
 
 
+#: the levels of end-to-end success whose first time a row records (the paper's ≈0.6 first)
+LEVELS = (0.6, 0.8, 0.9)
+
+
+def reached(history: list[dict[str, Any]]) -> dict[str, float | None]:
+    """The run's seconds at the first history point whose end-to-end success is at least each
+    of :data:`LEVELS` (None: never); nothing for a history from before its points had their
+    seconds."""
+    if not history or any("seconds" not in h for h in history):
+        return {}
+    out: dict[str, float | None] = {}
+    for level in LEVELS:
+        hit = (h["seconds"] for h in history if (h.get("end_to_end") or 0.0) >= level)
+        out[f"{level:g}"] = next(hit, None)
+    return out
+
+
 def _estimate(result: Any) -> dict[str, Any]:
     if result.best_path is None:
         return {"measured": False, "note": "not measured: no path with positive estimates"}
@@ -107,6 +124,7 @@ def run_one(target: str, out: Path, config: Any, tag: dict[str, Any]) -> dict[st
         "stop_reason": run.stop_reason,
         "timesteps": steps,
         "seconds": round(seconds, 1),
+        "seconds_to": reached(json.loads((out / "summary.json").read_text())["history"]),
         "load_average": [round(v, 2) for v in (*load0, *os.getloadavg())],
         "run_dir": str(out),
         "commit": commit,
@@ -393,6 +411,7 @@ def collect(run_dir: Path) -> dict[str, Any]:
         "accepted": steps,
         "timesteps": summary["timesteps_trained"],
         "seconds": summary["seconds"],
+        "seconds_to": reached(summary["history"]),
         "edges_after": summary["final"]["edges"],
         "run_dir": str(run_dir),
     }

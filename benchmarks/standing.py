@@ -79,8 +79,9 @@ def latest(all_rows: list[tuple[str, dict[str, Any]]]) -> dict[str, list[dict[st
 def standing() -> str:
     lines = [
         "| scenario | runs (newest per seed/layout) | end-to-end after: each | mean (min) "
-        "| intended procedure accepted | s per run (median) | paper | goal |",
-        "|---|---|---|---|---|---|---|---|",
+        "| intended procedure accepted | s per run (median) | s to 0.6 / 0.8 (median) | paper "
+        "| goal |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for target, rs in latest(rows()).items():
         vals = [r["final"]["end_to_end"] if r["final"].get("measured") else 0.0 for r in rs]
@@ -97,10 +98,24 @@ def standing() -> str:
             f"| {target} | {runs} | {', '.join(fmt(r['final']) for r in rs)} "
             f"| {mean(vals):.3f} ({min(vals):.3f}) "
             f"| {f'{intended[0]}: {got}/{len(rs)}' if intended else '-'} "
-            f"| {seconds[len(seconds) // 2]:.0f} | {PAPER.get(_base(target), '-')} "
+            f"| {seconds[len(seconds) // 2]:.0f} | {_to(rs, '0.6')} / {_to(rs, '0.8')} "
+            f"| {PAPER.get(_base(target), '-')} "
             f"| {GOAL.get(_base(target), '-')} |"
         )
     return "\n".join(lines)
+
+
+def _to(rs: list[dict[str, Any]], level: str) -> str:
+    """The median seconds the runs took to first reach ``level`` end to end, over the runs
+    that record it (``seconds_to``), a run that never did counting as the slowest; ``-`` if
+    none records it (older rows), with ``(of k)`` when only k of the runs do."""
+    known = [r["seconds_to"][level] for r in rs if level in r.get("seconds_to", {})]
+    if not known:
+        return "-"
+    ts = sorted(known, key=lambda t: (t is None, t or 0.0))
+    mid = ts[len(ts) // 2]
+    out = "never" if mid is None else f"{mid:.0f}"
+    return out if len(known) == len(rs) else f"{out} (of {len(known)})"
 
 
 def _base(name: str) -> str:

@@ -141,7 +141,7 @@ class RunDirHooks(RunHooks):
 
     def on_accept(self, run: RefinementRun, step: AcceptedStep) -> None:
         c, ch = self.ctx, run.chain
-        c.book.record(f"step {step.index}: {step.procedure}", run.result)
+        c.book.record(f"step {step.index}: {step.procedure}", run.result, c.run.seconds())
         where = c.commit(
             "refine", ch, run.result.policies, run.tried, run.attempts, retried=run.retried
         )
@@ -320,7 +320,7 @@ def _coarse(ctx: _Run, partial: dict[EdgeKey, EdgePolicy]) -> LearnResult:
     result = ctx.learner.learn(ctx.tgt.graph, ctx.tgt.factory, reuse=partial, on_edge=on_edge)
     # the timesteps of the edges trained before the interruption count as well
     earlier = sum(p.timesteps for p in partial.values())
-    ctx.book.record("coarse", result, result.total_timesteps + earlier)
+    ctx.book.record("coarse", result, ctx.run.seconds(), result.total_timesteps + earlier)
     return result
 
 

@@ -118,9 +118,12 @@ def budget(config: RunConfig, learn: LearnConfig) -> dict[str, int]:
     }
 
 
-def history_entry(label: str, result: LearnResult, timesteps: int | None = None) -> dict[str, Any]:
-    """One point of the success history (the coarse learning, or an accepted step)."""
-    return {
+def history_entry(
+    label: str, result: LearnResult, timesteps: int | None = None, seconds: float | None = None
+) -> dict[str, Any]:
+    """One point of the success history (the coarse learning, or an accepted step), with the
+    run's seconds so far when known (how long the run took to each level of success)."""
+    entry = {
         "label": label,
         "end_to_end": result.end_to_end_p,
         "end_to_end_ci": list(result.end_to_end_ci),
@@ -133,6 +136,7 @@ def history_entry(label: str, result: LearnResult, timesteps: int | None = None)
         "timesteps": result.total_timesteps if timesteps is None else timesteps,
         "edges": [[a, b, ro.p_hat, ro.n] for (a, b), ro in sorted(result.rollouts.items())],
     }
+    return entry if seconds is None else {**entry, "seconds": round(seconds, 1)}
 
 
 class RunBook:
@@ -192,8 +196,11 @@ class RunBook:
             )
         return n
 
-    def record(self, label: str, result: LearnResult, timesteps: int | None = None) -> None:
-        self.history.append(history_entry(label, result, timesteps))
+    def record(
+        self, label: str, result: LearnResult, seconds: float, timesteps: int | None = None
+    ) -> None:
+        """A history point ``seconds`` into this process's part of the run."""
+        self.history.append(history_entry(label, result, timesteps, self.seconds_before + seconds))
         self._plot(len(self.history) - 1, self.history[-1])
 
     def attempts(self, attempts: Iterable[Attempt]) -> list[dict[str, Any]]:

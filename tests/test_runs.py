@@ -124,6 +124,9 @@ def test_the_run_directory(reference: tuple[Path, float]) -> None:
     assert summary["timesteps_trained"] == trained and trained % 1024 == 0
     assert summary["stop_reason"] == "reached --max-refinements = 1"
     assert summary["refinements_accepted"] == 1
+    # each point of the history says how far into the run it was reached
+    at = [h["seconds"] for h in summary["history"]]
+    assert len(at) == 2 and 0 < at[0] <= at[1] <= summary["seconds"]
     log = (out / "refinement.log").read_text()
     assert "--timesteps 1000 gives each edge at most 1024 timesteps" in log
     assert "done (stopped: reached --max-refinements = 1)" in log

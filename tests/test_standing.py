@@ -21,7 +21,9 @@ def _row(target: str, seed: int, after: float | None, accepted: list[str], **kw:
             "end_to_end": after,
             "end_to_end_ci": [after - 0.01, after + 0.01],
         }
+    extra = {"seconds_to": kw.pop("seconds_to")} if "seconds_to" in kw else {}
     return {
+        **extra,
         "target": target,
         "config": {"seed": seed, "timesteps": 40000, **kw},
         "initial": {"measured": False},
@@ -39,8 +41,8 @@ def test_standing_takes_the_newest_row_per_seed(
     rows = [
         _row("or9", 0, 0.5, ["route_refine"]),
         _row("or9", 1, None, []),
-        _row("or9", 0, 0.9, ["or_refine"]),
-    ]  # seed 0 again, newer code
+        _row("or9", 0, 0.9, ["or_refine"], seconds_to={"0.6": 4.0, "0.8": 9.5}),
+    ]  # seed 0 again, newer code (with its times to each level)
     doc = {"experiment": "nine", "rows": rows}
     (tmp_path / "experiments_nine.json").write_text(json.dumps(doc))
     base = {"experiment": "nine_baseline", "rows": [_row("or9", 2, 0.1, [])]}
@@ -54,6 +56,7 @@ def test_standing_takes_the_newest_row_per_seed(
         "| or9 | seed 0, seed 1 | 0.900, not measured | 0.450 (0.000) | or_refine: 1/2 |"
         in table[2]
     )
+    assert "| 4 (of 1) / 10 (of 1) |" in table[2]  # seed 1's row predates the times
     assert standing.PAPER["or9"] in table[2] and standing.GOAL["or9"] in table[2]
     history = standing.history().splitlines()
     assert len(history) == 2 + 5  # every row, oldest first
@@ -104,3 +107,17 @@ def test_the_dirl_sweep_runs_the_horizons_it_is_given() -> None:
     assert len(runs) == 4 * 2
     assert {over["edge_horizon"] for _, over, _ in runs} == {21}
     assert {over["seed"] for _, over, _ in runs} == {1, 2}
+
+
+def test_a_row_records_when_the_run_first_reached_each_level() -> None:
+    import experiments
+
+    history = [
+        {"end_to_end": None, "seconds": 5.0},  # no path yet
+        {"end_to_end": 0.7, "seconds": 20.0},
+        {"end_to_end": 0.65, "seconds": 30.0},  # a lower point does not move the first time
+        {"end_to_end": 0.85, "seconds": 40.0},
+    ]
+    assert experiments.reached(history) == {"0.6": 20.0, "0.8": 40.0, "0.9": None}
+    older = [{"end_to_end": 0.95}]  # a history from before the points had their seconds
+    assert experiments.reached(older) == {}
