@@ -119,11 +119,11 @@ def budget(config: RunConfig, learn: LearnConfig) -> dict[str, int]:
 
 
 def history_entry(
-    label: str, result: LearnResult, timesteps: int | None = None, seconds: float | None = None
+    label: str, result: LearnResult, seconds: float, timesteps: int | None = None
 ) -> dict[str, Any]:
     """One point of the success history (the coarse learning, or an accepted step), with the
-    run's seconds so far when known (how long the run took to each level of success)."""
-    entry = {
+    run's seconds so far (how long the run took to each level of success)."""
+    return {
         "label": label,
         "end_to_end": result.end_to_end_p,
         "end_to_end_ci": list(result.end_to_end_ci),
@@ -135,8 +135,8 @@ def history_entry(
         "switches": [s.to_json() for s in (result.plan.switches if result.plan else [])],
         "timesteps": result.total_timesteps if timesteps is None else timesteps,
         "edges": [[a, b, ro.p_hat, ro.n] for (a, b), ro in sorted(result.rollouts.items())],
+        "seconds": round(seconds, 1),
     }
-    return entry if seconds is None else {**entry, "seconds": round(seconds, 1)}
 
 
 class RunBook:
@@ -200,7 +200,7 @@ class RunBook:
         self, label: str, result: LearnResult, seconds: float, timesteps: int | None = None
     ) -> None:
         """A history point ``seconds`` into this process's part of the run."""
-        self.history.append(history_entry(label, result, timesteps, self.seconds_before + seconds))
+        self.history.append(history_entry(label, result, self.seconds_before + seconds, timesteps))
         self._plot(len(self.history) - 1, self.history[-1])
 
     def attempts(self, attempts: Iterable[Attempt]) -> list[dict[str, Any]]:
