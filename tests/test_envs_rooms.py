@@ -220,3 +220,39 @@ def test_same_seed_same_trajectory() -> None:
 
     np.testing.assert_array_equal(run(7), run(7))
     assert not np.array_equal(run(7), run(8))
+
+
+def _kind_by_hand(layout: RoomsLayout, x: float, y: float) -> int:
+    """One point's kind (0 wall, 1 room, 2 x-passage, 3 y-passage) from the layout's doors."""
+    p, r = layout.period, layout.room_size
+    i, j = int(np.floor(x / p)), int(np.floor(y / p))
+    if not (0 <= i < layout.nx and 0 <= j < layout.ny):
+        return 0
+    px, py = x - i * p, y - j * p
+    if px <= r and py <= r:
+        return 1
+    door_x, door_y = layout.xdoors.get((i, j)), layout.ydoors.get((i, j))
+    if px > r and py <= r and door_x is not None and door_x.lo <= py <= door_x.hi:
+        return 2
+    if px <= r and py > r and door_y is not None and door_y.lo <= px <= door_y.hi:
+        return 3
+    return 0
+
+
+def test_classify_matches_the_doors_point_by_point() -> None:
+    # classify reads only the off-room points' doors; the exact edges of rooms and doors are
+    # where a shortcut would go wrong
+    from envs.rooms.dynamics import classify
+    from envs.scenarios import get_scenario
+
+    layout = get_scenario("random100", seed=7).layout
+    rng = np.random.default_rng(0)
+    (x0, y0), (x1, y1) = layout.extent
+    pts = rng.uniform([x0 - 1, y0 - 1], [x1 + 1, y1 + 1], size=(4000, 2))
+    p, r = layout.period, layout.room_size
+    pts[:1000, 0] = rng.integers(0, layout.nx, 1000) * p + rng.choice([0.0, r], 1000)
+    door_ends = [v for d in layout.xdoors.values() for v in (d.lo, d.hi)]
+    pts[1000:2000, 1] = rng.integers(0, layout.ny, 1000) * p + rng.choice(door_ends, 1000)
+    kind = classify(layout, pts)[0]
+    assert {0, 1, 2, 3} <= set(kind.tolist())
+    assert kind.tolist() == [_kind_by_hand(layout, x, y) for x, y in pts.tolist()]

@@ -537,3 +537,29 @@ def test_edge_policy_acts_as_sb3_predicts(deterministic: bool) -> None:
     got = pol.act(obs, deterministic)
     np.testing.assert_array_equal(got, np.asarray(want, np.float32))
     assert got.dtype == np.float32 and (np.abs(got) <= 1).all()
+
+
+def test_ppo_settings_for_speed_leave_the_numbers_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Adam's multi-tensor step and unchecked distributions are there for speed only: PPO's
+    # parameters after training are the per-tensor, checked run's, bit for bit (SB3's own eps
+    # included, which it drops once given any optimizer arguments)
+    import refine.learn.ppo as ppo_mod
+
+    layout = envs.grid_layout(2, 1, horizon=40)
+    task = envs.BoxReachTask(target=[((10.0, 2.0), (12.0, 4.0))])
+
+    def trained() -> torch.Tensor:
+        venv = envs.RoomsVecEnv(layout, 8, task=task, start=(3.0, 3.0), target=(11.0, 3.0), seed=1)
+        model = ppo_mod.make_ppo(venv, TINY, seed=0)
+        model.learn(768)
+        return torch.cat([p.detach().flatten() for p in model.policy.parameters()])
+
+    fast = trained()
+    monkeypatch.setattr(ppo_mod, "OPTIMIZER_KWARGS", {"foreach": False, "eps": 1e-5})
+    torch.distributions.Distribution.set_default_validate_args(True)
+    monkeypatch.setattr(
+        torch.distributions.Distribution, "set_default_validate_args", staticmethod(lambda v: None)
+    )
+    plain = trained()
+    assert torch.equal(fast, plain)
+    assert not torch.equal(fast, torch.zeros_like(fast))

@@ -41,25 +41,24 @@ def classify(
     fi = np.floor(x / p)
     fj = np.floor(y / p)
     inside = (fi >= 0) & (fj >= 0) & (fi < layout.nx) & (fj < layout.ny)
-    ci = np.clip(fi, 0, layout.nx - 1).astype(np.intp)
-    cj = np.clip(fj, 0, layout.ny - 1).astype(np.intp)
+    # np.clip's wrapper costs more than the clipping on a step's few points
+    ci = np.minimum(np.maximum(fi, 0), layout.nx - 1).astype(np.intp)
+    cj = np.minimum(np.maximum(fj, 0), layout.ny - 1).astype(np.intp)
     px = x - ci * p
     py = y - cj * p
     in_x = px <= r
     in_y = py <= r
-    room = inside & in_x & in_y
-    xo = layout.array("x_open")[ci, cj]
-    xl = layout.array("x_lo")[ci, cj]
-    xh = layout.array("x_hi")[ci, cj]
-    yo = layout.array("y_open")[ci, cj]
-    yl = layout.array("y_lo")[ci, cj]
-    yh = layout.array("y_hi")[ci, cj]
-    xpass = inside & ~in_x & in_y & xo & (py >= xl) & (py <= xh)
-    ypass = inside & in_x & ~in_y & yo & (px >= yl) & (px <= yh)
-    kind = np.zeros(len(pts), dtype=np.int8)
-    kind[room] = ROOM
-    kind[xpass] = XPASS
-    kind[ypass] = YPASS
+    room = in_x & in_y
+    kind = np.where(inside & room, ROOM, WALL).astype(np.int8)
+    # most points are in a room; only the others need their cell's doors
+    gap = np.flatnonzero(inside & ~room)
+    if len(gap):
+        d = layout.array("doors")[ci[gap], cj[gap]]  # x open, lo, hi; y open, lo, hi
+        gx, gy, gin_x, gin_y = px[gap], py[gap], in_x[gap], in_y[gap]
+        xpass = ~gin_x & gin_y & (d[:, 0] > 0) & (gy >= d[:, 1]) & (gy <= d[:, 2])
+        ypass = gin_x & ~gin_y & (d[:, 3] > 0) & (gx >= d[:, 4]) & (gx <= d[:, 5])
+        kind[gap[xpass]] = XPASS
+        kind[gap[ypass]] = YPASS
     return kind, ci, cj, px, py
 
 
@@ -71,7 +70,7 @@ def is_free(layout: RoomsLayout, states: object) -> BoolArray:
 
 def proposed_states(layout: RoomsLayout, states: FloatArray, actions: FloatArray) -> FloatArray:
     """The unconstrained next states ``s + v (cos theta, sin theta)`` (see the module docstring)."""
-    a = np.clip(actions, -1.0, 1.0)
+    a = np.minimum(np.maximum(actions, -1.0), 1.0)
     v = layout.max_speed * a[:, 0]
     th = HEADING_SCALE * a[:, 1]
     out = np.empty_like(states)

@@ -140,6 +140,9 @@ class RoomsLayout:
             arrs[f"{axis}_lo"] = lo_a
             arrs[f"{axis}_hi"] = hi_a
             arrs[f"{axis}_dir"] = dir_a
+        # the six columns classify reads, gathered in one index per point instead of six
+        columns = [arrs[f"{a}_{k}"] for a in "xy" for k in ("open", "lo", "hi")]
+        arrs["doors"] = np.stack(columns, axis=-1).astype(np.float64)
         object.__setattr__(self, "_arrays", arrs)
         start = self.start if self.start is not None else self.room_center((0, 0))
         target = (

@@ -65,7 +65,9 @@ class RoomsVecEnv(EdgeVecEnv):
         self.target_source = check_point_source("target", target, n)
         self.states: FloatArray = np.tile(np.asarray(layout.start_point, np.float64), (n, 1))
         self.targets: FloatArray = np.tile(np.asarray(layout.target_point, np.float64), (n, 1))
-        self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(n)]
+        # made when first drawn from: a seeded env replaces them all at its first reset, and an
+        # evaluation's thousand envs drew a thousand generators from OS entropy for nothing
+        self._rngs: list[np.random.Generator | None] = [None] * n
         horizon = layout.horizon if max_episode_steps is None else max_episode_steps
         super().__init__(
             n, observation_space(layout), action_space(), task=task, max_episode_steps=horizon
@@ -89,8 +91,7 @@ class RoomsVecEnv(EdgeVecEnv):
             arr = np.tile(arr, (self.num_envs, 1))
         if arr.shape != (self.num_envs, 2) or not np.all(np.isfinite(arr)):
             raise EnvError(f"targets must be finite with shape (2,) or ({self.num_envs}, 2)")
-        for t in arr:
-            check_target(self.layout, t)
+        check_targets(self.layout, arr)
         self.targets = arr.copy()
 
     def set_task(self, task: TaskFn | None) -> None:
@@ -127,7 +128,7 @@ class RoomsVecEnv(EdgeVecEnv):
         drawn = [i for i, o in enumerate(options) if key not in o]
         default = self.layout.start_point if key == "state" else self.layout.target_point
         out = np.empty((len(idx), 2), dtype=np.float64)
-        rngs = [self._rngs[idx[i]] for i in drawn]
+        rngs = [self._rng(idx[i]) for i in drawn]
         if drawn:
             out[drawn] = draw_points(name, src, rngs, [idx[i] for i in drawn], default)
         for i in given:
@@ -151,6 +152,12 @@ class RoomsVecEnv(EdgeVecEnv):
 
     def observations(self) -> ObsArray:
         return observations(self.states, self.targets)
+
+    def _rng(self, k: int) -> np.random.Generator:
+        rng = self._rngs[k]
+        if rng is None:
+            rng = self._rngs[k] = seeding.np_random(None)[0]
+        return rng
 
     # -- SB3 plumbing -----------------------------------------------------------------------
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:

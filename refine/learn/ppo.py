@@ -130,8 +130,17 @@ def set_threads(n: int) -> None:
         torch.set_num_threads(n)
 
 
+#: Adam's multi-tensor step does the per-tensor loop's arithmetic bit for bit (tests/test_learn.py)
+#: in half its time on a small MLP's dozen tensors; PyTorch picks it by default on GPUs only.
+#: ``eps`` is SB3's own, which it sets only when given no optimizer arguments.
+OPTIMIZER_KWARGS: dict[str, Any] = {"foreach": True, "eps": 1e-5}
+
+
 def make_ppo(venv: VecEnv, config: PPOConfig, seed: int) -> PPO:
     set_threads(config.torch_threads)
+    # Checking every Normal's arguments changes no number and cost a few percent of a run
+    # (SB3 builds two distributions per update and per rollout step).
+    torch.distributions.Distribution.set_default_validate_args(False)
     model = PPO(
         "MlpPolicy",
         venv,
@@ -143,7 +152,10 @@ def make_ppo(venv: VecEnv, config: PPOConfig, seed: int) -> PPO:
         gae_lambda=config.gae_lambda,
         clip_range=config.clip_range,
         ent_coef=config.ent_coef,
-        policy_kwargs={"net_arch": list(config.net_arch)},
+        policy_kwargs={
+            "net_arch": list(config.net_arch),
+            "optimizer_kwargs": dict(OPTIMIZER_KWARGS),
+        },
         seed=seed,
         device="cpu",
         verbose=0,
