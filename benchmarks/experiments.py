@@ -158,6 +158,7 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     # a stop is confirmed with as many rollouts as an estimate has
     base["confirm"] = args.n_eval if args.confirm is None else args.confirm
     opts = ("restarts", "stop_at", "unstick", "unstick_steps", "branches", "hop_horizon")
+    opts += ("deterministic",)
     for key in (*opts, "hop_stop"):
         if getattr(args, key) is not None:
             base[key] = getattr(args, key)
@@ -217,6 +218,8 @@ def _run_dir(parent: Path, target: str, config: Any, taken: set[Path]) -> Path:
     parts.append(f"{config.timesteps // 1000}k")
     if config.edge_horizon > 0:
         parts.append(f"h{config.edge_horizon}")
+    if config.deterministic:
+        parts.append("det")
     parts.append(f"seed{config.seed}")
     base = parent / "-".join(parts)
     path, k = base, 1
@@ -271,6 +274,12 @@ def parser() -> argparse.ArgumentParser:
         "--hop-horizon", type=float, default=None, help="RouteRefine hops' horizon (RunConfig)"
     )
     ap.add_argument("--hop-stop", type=float, default=None, help="a hop's early stop (RunConfig)")
+    ap.add_argument(
+        "--deterministic",
+        action="store_true",
+        default=None,
+        help="evaluate with the policies' mean actions, as DiRL's own (ARS) policies act",
+    )
     ap.add_argument(
         "--confirm", type=int, default=None, help="rollouts confirming a stop (default: --n-eval)"
     )

@@ -59,19 +59,21 @@ def latest(all_rows: list[tuple[str, dict[str, Any]]]) -> dict[str, list[dict[st
     """Per scenario (and budget, where a scenario ran at several), the newest row of each
     (seed, layout) of the AutoSpec runs with DiRL; the files named ``<name>_<variant>`` (the
     learner alone, LSTS, one chain) are other experiments."""
-    newest: dict[tuple[str, int, int, int, int], dict[str, Any]] = {}
+    newest: dict[tuple[str, int, bool, int, int, int], dict[str, Any]] = {}
     for experiment, r in all_rows:
         if "_" not in experiment:
             c = r["config"]
             target, h = Path(r["target"]).stem, c.get("edge_horizon", 0)
-            newest[(target, h, c["timesteps"], c["seed"], c.get("layout", -1))] = r
+            det = bool(c.get("deterministic"))
+            newest[(target, h, det, c["timesteps"], c["seed"], c.get("layout", -1))] = r
     budgets: dict[str, set[int]] = {}
-    for target, _h, b, _s, _l in newest:
+    for target, _h, _d, b, _s, _l in newest:
         budgets.setdefault(target, set()).add(b)
     out: dict[str, list[dict[str, Any]]] = {}
-    for (target, h, b, _s, _l), r in sorted(newest.items(), key=lambda kv: kv[0]):
+    for (target, h, det, b, _s, _l), r in sorted(newest.items(), key=lambda kv: kv[0]):
         name = target if len(budgets[target]) == 1 else f"{target} at {b // 1000}k"
         name += f", {h} steps per edge" if h else ""
+        name += ", mean actions" if det else ""
         out.setdefault(name, []).append(r)
     return out
 

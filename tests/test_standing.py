@@ -80,13 +80,21 @@ def test_benchmark_run_directories_are_named_by_the_run_and_never_reused(tmp_pat
     assert experiments._run_dir(tmp_path, "x/dirl_9rooms_spec4.toml", dirl, set()).name == (
         "dirl_9rooms_spec4-40k-h21-seed0"
     )
+    mean = RunConfig(seed=0, edge_horizon=21, deterministic=True)
+    assert experiments._run_dir(tmp_path, "dirl_9rooms_spec4.toml", mean, set()).name == (
+        "dirl_9rooms_spec4-40k-h21-det-seed0"
+    )
 
 
 def test_a_run_at_another_horizon_stands_apart(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     spec = "envs/specs/dirl_9rooms_spec4.toml"
-    rows = [_row(spec, 0, 0.97, []), _row(spec, 0, 0.77, [], edge_horizon=21)]
+    rows = [
+        _row(spec, 0, 0.97, []),
+        _row(spec, 0, 0.77, [], edge_horizon=21),
+        _row(spec, 0, 1.0, [], edge_horizon=21, deterministic=True),
+    ]
     (tmp_path / "experiments_dirl.json").write_text(
         json.dumps({"experiment": "dirl", "rows": rows})
     )
@@ -95,6 +103,7 @@ def test_a_run_at_another_horizon_stands_apart(
     assert [line.split(" | ")[0:3] for line in table] == [
         ["| dirl_9rooms_spec4", "seed 0", "0.970"],
         ["| dirl_9rooms_spec4, 21 steps per edge", "seed 0", "0.770"],
+        ["| dirl_9rooms_spec4, 21 steps per edge, mean actions", "seed 0", "1.000"],
     ]
     assert all(standing.GOAL["dirl_9rooms_spec4"] in line for line in table)
 
@@ -107,6 +116,9 @@ def test_the_dirl_sweep_runs_the_horizons_it_is_given() -> None:
     assert len(runs) == 4 * 2
     assert {over["edge_horizon"] for _, over, _ in runs} == {21}
     assert {over["seed"] for _, over, _ in runs} == {1, 2}
+    assert not any("deterministic" in over for _, over, _ in runs)
+    det = experiments.parser().parse_args(["dirl", "--horizons", "21", "--deterministic"])
+    assert {over["deterministic"] for _, over, _ in experiments.plan(det)} == {True}
 
 
 def test_a_row_records_when_the_run_first_reached_each_level() -> None:
