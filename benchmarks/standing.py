@@ -26,6 +26,7 @@ PAPER = {
     "or9": "0 → succeeds",
     "hundred": "≈0 → ≈0.6",
     "random100": "≈0.2 → ≈0.6 (plateau ≈0.5), 390 ± 42 s on 6 cores",
+    "panda_wall": "improves (ReachRefine on the first edge, PastRefine on the second)",
 }
 DIRL_SPECS = (("9rooms", 3), ("9rooms", 4), ("9rooms", 5), ("16rooms", 3))
 #: the goal of issue 11, per scenario
@@ -37,6 +38,7 @@ GOAL = {
     "or9": "≥ 0.95 on 5/5 seeds",
     "hundred": "≥ 0.85",
     "random100": "mean ≥ 0.80 over 5 layouts, each ≥ 0.60, ≤ 390 s",
+    "panda_wall": "≥ 0.80",
     **{f"dirl_{w}_spec{k}": "≥ 0.95 on 5/5 seeds" for w, k in DIRL_SPECS},
 }
 
