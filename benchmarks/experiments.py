@@ -158,8 +158,7 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     # a stop is confirmed with as many rollouts as an estimate has
     base["confirm"] = args.n_eval if args.confirm is None else args.confirm
     opts = ("restarts", "stop_at", "unstick", "unstick_steps", "branches", "hop_horizon")
-    opts += ("deterministic",)
-    for key in (*opts, "hop_stop"):
+    for key in (*opts, "hop_stop", "deterministic"):
         if getattr(args, key) is not None:
             base[key] = getattr(args, key)
     if args.run_workers > 1:  # where a run's jobs run; its results do not depend on it

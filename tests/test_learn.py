@@ -556,10 +556,11 @@ def test_ppo_settings_for_speed_leave_the_numbers_alone(monkeypatch: pytest.Monk
 
     fast = trained()
     monkeypatch.setattr(ppo_mod, "OPTIMIZER_KWARGS", {"foreach": False, "eps": 1e-5})
-    torch.distributions.Distribution.set_default_validate_args(True)
-    monkeypatch.setattr(
-        torch.distributions.Distribution, "set_default_validate_args", staticmethod(lambda v: None)
-    )
+    # the checked run: validation on (restored after the test), and make_ppo may not switch it off
+    dist = torch.distributions.Distribution
+    monkeypatch.setattr(dist, "_validate_args", True)
+    monkeypatch.setattr(dist, "set_default_validate_args", staticmethod(lambda v: None))
     plain = trained()
+    assert dist._validate_args
     assert torch.equal(fast, plain)
     assert not torch.equal(fast, torch.zeros_like(fast))
