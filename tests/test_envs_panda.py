@@ -57,6 +57,24 @@ def test_bad_input_and_task(env: PandaWallEnv) -> None:
     assert "RED" in PANDA_SPEC and "avoid WALL" in PANDA_SPEC
 
 
+def test_every_state_the_arm_reached_can_be_set_again(env: PandaWallEnv) -> None:
+    # RouteRefine starts walks and hops at states the arm reached; at the workspace's edges 1
+    # in 15 of them took more inverse-kinematics passes from home than the reset gave (a
+    # panda_wall run at 10k timesteps per edge ended with "not reachable by the arm")
+    rng = np.random.default_rng(0)
+    reached = [np.array([0.5681331753730774, -0.3485269546508789, 0.5484200716018677])]
+    for _ in range(8):
+        env.reset(options={"state": [0.5, -0.22, 0.15]})
+        a = rng.uniform(-1, 1, 3)
+        for _ in range(50):
+            a = rng.uniform(-1, 1, 3) if rng.random() < 0.2 else a
+            env.step(a)
+            reached.append(env.state.copy())
+    for s in reached:
+        _, info = env.reset(options={"state": s})
+        assert np.linalg.norm(info["state"] - s) <= 5e-3
+
+
 def test_regions_geometry() -> None:
     red, wall = PANDA_REGIONS["RED"][0], PANDA_REGIONS["WALL"][0]
     # part of RED lies inside the wall (unreachable), part above it

@@ -61,6 +61,11 @@ GREEN: Box3 = _box3("GREEN")
 START_POINT = (0.50, -0.22, 0.15)
 HOME_JOINTS = (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785)
 EE_LINK = 11  # panda_grasptarget
+#: inverse-kinematics passes from the home pose when a state is set, more while it is
+#: still farther than the tolerance (metres) from the state asked for
+SET_PASSES = 8
+MORE_PASSES = 56
+SET_TOLERANCE = 5e-3
 ARM_JOINTS = tuple(range(7))
 PANDA_SPEC = format_formula(packaged_spec(SPEC_FILE).formula)
 
@@ -270,11 +275,17 @@ class PandaWallEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             else self.default_target.copy()
         )
         self._set_joints(HOME_JOINTS)
-        ee = self._ik(start, iters=8)
-        if np.linalg.norm(ee - start) > 5e-3:
+        ee = self._ik(start, iters=SET_PASSES)
+        # states at the workspace's edges that the arm itself reached took up to 16 passes
+        # from home (1 in 15 of a random walk's states); those that converge in 8 keep their
+        # joints exactly, so runs that started before are unchanged
+        extra = 0
+        while np.linalg.norm(ee - start) > SET_TOLERANCE and extra < MORE_PASSES:
+            ee, extra = self._ik(start), extra + 1
+        if np.linalg.norm(ee - start) > SET_TOLERANCE:
             raise EnvError(
                 f"start state {start.tolist()} is not reachable by the arm "
-                f"(IK reached {ee.round(4).tolist()})"
+                f"(IK reached {ee.round(4).tolist()} after {SET_PASSES + extra} passes)"
             )
         self.state, self.target, self.steps = ee, target, 0
         return self._obs(), {"state": ee.copy()}
