@@ -173,10 +173,12 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
                 runs.append((name, {**base, "seed": s}, {"intended": INTENDED[name]}))
     elif args.experiment in ("hundred", "panda"):
         target = "hundred" if args.experiment == "hundred" else "panda_wall"
+        # the paper's Panda run: ReachRefine on the first edge, PastRefine on the second
+        tag = {"intended": "past_refine"} if target == "panda_wall" else {}
         for b in budgets:
             for s in seeds:
                 runs.append(
-                    (target, {**base, "seed": s, "timesteps": b, "learner": args.learner}, {})
+                    (target, {**base, "seed": s, "timesteps": b, "learner": args.learner}, tag)
                 )
     elif args.experiment == "random100":
         for layout in _range(args.layouts):

@@ -42,6 +42,7 @@ from refine.scoring import (
     reusable,
     route_success,
     stop_reason,
+    versus,
     weak_edges,
 )
 from spectrl.errors import AutoSpecError
@@ -249,10 +250,10 @@ class RefinementRun:
             return best
         if best is not None and self.config.keep_best:
             best.attempt.accepted = True
+            now, then = versus(best.p_after, best.attempt.p_before)
             self.log(
                 f"  no candidate reached p = {self.config.threshold}; accepted the best verified "
-                f"one that improves the edge: {best.candidate.procedure} ({best.p_after:.3f} > "
-                f"{best.attempt.p_before:.3f})"
+                f"one that improves the edge: {best.candidate.procedure} ({now} > {then})"
             )
             return best
         self.log(f"  no verified candidate improved {e[0]} -> {e[1]}")
@@ -400,9 +401,8 @@ class RefinementRun:
             att.p_after = route_success(res, cand.route, self.graph, candidate_switch(cand))
             att.timesteps = res.total_timesteps
             att.seconds = att.verify_seconds + res.total_seconds
-            self.log(
-                f"  {cand.procedure}: route success {att.p_after:.3f} (was {att.p_before:.3f})"
-            )
+            now, then = versus(att.p_after, att.p_before)
+            self.log(f"  {cand.procedure}: route success {now} (was {then})")
         self.hooks.on_attempt(self, att)
         if isinstance(res, JobFailed) or res is None:
             return None

@@ -111,6 +111,12 @@ def stop_reason(result: LearnResult, threshold: float, done: Mapping[EdgeKey, fl
         return f"every learned edge reaches p = {threshold}"
     on = set(result.plan.edges) if result.plan is not None else set()
     off = [e for e in _untried(result, threshold, done) if e not in on]
+    if off and result.plan is None:
+        return (
+            f"no weak edge left to refine: no path has positive estimates, and none of the "
+            f"{len(off)} edges off the tried ones would give one even if certain; the rest "
+            "were tried at their current estimates"
+        )
     if off:
         return (
             f"no weak edge left to refine: {len(off)} off the best plan could not beat its "
@@ -118,6 +124,16 @@ def stop_reason(result: LearnResult, threshold: float, done: Mapping[EdgeKey, fl
             "current estimates"
         )
     return "no weak edge left to refine: each was tried at its current estimate"
+
+
+def versus(after: float, before: float) -> tuple[str, str]:
+    """Two success probabilities with the fewest decimals (3 to 6) that tell them apart: a
+    route whose hops all succeed sometimes improves on 0 by less than 0.0005."""
+    for d in range(3, 7):
+        a, b = f"{after:.{d}f}", f"{before:.{d}f}"
+        if a != b:
+            return a, b
+    return f"{after:.3g}", f"{before:.3g}"
 
 
 def _untried(

@@ -22,7 +22,7 @@ from refine.learn.plan import (
     plan_value,
 )
 from refine.learn.result import best_path
-from refine.scoring import could_beat, stop_reason, weak_edges
+from refine.scoring import could_beat, stop_reason, versus, weak_edges
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph
 from spectrl.pathfollow import PathFollower
@@ -380,6 +380,22 @@ def test_an_off_path_edge_is_refined_only_if_its_repair_could_beat_the_best_path
     # every edge at p: nothing to say but that
     res = _scored(g, dict.fromkeys(est, 0.995))
     assert stop_reason(res, 0.99, {}) == "every learned edge reaches p = 0.99"  # type: ignore[arg-type]
+
+
+def test_the_stop_and_the_scores_say_what_was_measured() -> None:
+    g, _ = _diamond()
+    # no path at all: the edges out of S never succeed; A -> T and B -> T cannot make one
+    est = {("S", "A"): 0.0, ("A", "T"): 0.5, ("S", "B"): 0.0, ("B", "T"): 0.4, ("S", "T"): 0.0}
+    res = _scored(g, est)
+    tried = {e: p for e, p in est.items() if e[0] == "S"}
+    assert weak_edges(res, 0.99, tried) == []  # type: ignore[arg-type]
+    why = stop_reason(res, 0.99, tried)  # type: ignore[arg-type]
+    assert "no path has positive estimates" in why and "2 edges" in why, why
+    assert "beat its product" not in why
+    # a route that improves on 0 by less than 0.0005 is not logged as "0.000 > 0.000"
+    assert versus(0.0004, 0.0) == ("0.0004", "0.0000")
+    assert versus(0.5, 0.25) == ("0.500", "0.250")
+    assert versus(0.1, 0.1) == ("0.1", "0.1")
 
 
 def test_ties_go_first_to_the_edges_a_paper_procedure_can_refine() -> None:
