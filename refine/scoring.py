@@ -133,7 +133,7 @@ def versus(after: float, before: float) -> tuple[str, str]:
         a, b = f"{after:.{d}f}", f"{before:.{d}f}"
         if a != b:
             return a, b
-    return f"{after:.3g}", f"{before:.3g}"
+    return f"{after:.3f}", f"{before:.3f}"
 
 
 def _untried(

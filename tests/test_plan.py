@@ -395,7 +395,7 @@ def test_the_stop_and_the_scores_say_what_was_measured() -> None:
     # a route that improves on 0 by less than 0.0005 is not logged as "0.000 > 0.000"
     assert versus(0.0004, 0.0) == ("0.0004", "0.0000")
     assert versus(0.5, 0.25) == ("0.500", "0.250")
-    assert versus(0.1, 0.1) == ("0.1", "0.1")
+    assert versus(0.1, 0.1) == ("0.100", "0.100")
 
 
 def test_ties_go_first_to_the_edges_a_paper_procedure_can_refine() -> None:
