@@ -382,7 +382,11 @@ def _plot(doc: dict[str, Any], path: Path) -> None:
     rows = doc["rows"]
     if not rows:
         return
-    labels = [f"{Path(r['target']).stem}\n{r['config']['seed']}" for r in rows]
+    rows = sorted(rows, key=lambda r: (r["target"], r["config"]["timesteps"], r["config"]["seed"]))
+    labels = [
+        f"{Path(r['target']).stem}\n{r['config']['timesteps'] // 1000}k seed {r['config']['seed']}"
+        for r in rows
+    ]
     before = [r["initial"].get("end_to_end") or 0.0 for r in rows]
     after = [r["final"].get("end_to_end") or 0.0 for r in rows]
     fig, ax = plt.subplots(figsize=(max(6, 0.5 * len(rows)), 3.5))
