@@ -7,6 +7,7 @@ import pytest
 
 from envs.errors import EnvError
 from envs.panda import PANDA_REGIONS, PANDA_SPEC, WALL, PandaWallEnv, segment_hits_box
+from envs.panda.env import SET_TOLERANCE, START_POINT
 from envs.rooms.task import BoxReachTask
 
 
@@ -64,7 +65,7 @@ def test_every_state_the_arm_reached_can_be_set_again(env: PandaWallEnv) -> None
     rng = np.random.default_rng(0)
     reached = [np.array([0.5681331753730774, -0.3485269546508789, 0.5484200716018677])]
     for _ in range(8):
-        env.reset(options={"state": [0.5, -0.22, 0.15]})
+        env.reset(options={"state": START_POINT})
         a = rng.uniform(-1, 1, 3)
         for _ in range(50):
             a = rng.uniform(-1, 1, 3) if rng.random() < 0.2 else a
@@ -72,7 +73,7 @@ def test_every_state_the_arm_reached_can_be_set_again(env: PandaWallEnv) -> None
             reached.append(env.state.copy())
     for s in reached:
         _, info = env.reset(options={"state": s})
-        assert np.linalg.norm(info["state"] - s) <= 5e-3
+        assert np.linalg.norm(info["state"] - s) <= SET_TOLERANCE
 
 
 def test_regions_geometry() -> None:
