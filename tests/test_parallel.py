@@ -104,6 +104,27 @@ def test_outcomes_come_in_job_order(pool: ProcessExecutor) -> None:
     assert pool.map(_jobs(7)) == want
 
 
+def _chains(ex: Executor) -> tuple[list[Any], list[int]]:
+    """Two chains of squares, each job added as the one before it ends (a chain's next hop)."""
+    ended: list[int] = []
+
+    def then(i: int, outcome: Any) -> list[Job[int]]:
+        ended.append(i)
+        return [Job(f"square{outcome}", square, (outcome,))] if outcome < 100 else []
+
+    return ex.map([Job("a", square, (2,)), Job("b", square, (3,))], on_done=then), ended
+
+
+def test_jobs_added_as_others_end_run_in_the_same_batch(pool: ProcessExecutor) -> None:
+    want = [4, 9, 16, 81, 256, 6561]  # a: 2 -> 4 -> 16 -> 256; b: 3 -> 9 -> 81 -> 6561
+    for ex in (SerialExecutor(), pool):
+        out, ended = _chains(ex)
+        assert sorted(out) == sorted(want) and len(out) == len(want), ex.describe()
+        assert sorted(ended) == list(range(len(want))), "each job's end is told once"
+    out, _ = _chains(SerialExecutor())
+    assert out == want, "outcomes in the order the jobs were added"
+
+
 def test_a_shared_argument_is_unpickled_once_per_worker(pool: ProcessExecutor) -> None:
     big = Shared(list(range(1000)))
     out = pool.map([Job(f"j{i}", pid_of, (big,)) for i in range(8)])
@@ -292,7 +313,10 @@ def test_kill_9_during_a_parallel_batch_leaves_no_worker_and_resumes(
     assert workers, "the run had no workers to orphan"
     proc.kill()
     proc.wait()
-    time.sleep(3.0)
+    # a worker looks for its parent once a second; on a loaded machine that can take longer
+    deadline = time.monotonic() + 60
+    while [w for w in workers if _alive(w)] and time.monotonic() < deadline:
+        time.sleep(0.5)
     assert not [w for w in workers if _alive(w)], "orphaned workers run on"
     assert main(["run", "--out", str(out), "--resume", "--quiet", "--no-progress"]) == 0
     _same(serial_run, out)
@@ -399,9 +423,10 @@ def test_the_out_edges_of_a_vertex_train_at_once_with_the_serial_results(tmp_pat
 def test_the_hops_of_parallel_chains_train_at_once_with_the_serial_results(
     pool: ProcessExecutor, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Two chains of three hops: the chains advance side by side, one hop each per batch
-    (a hop's vertex is ready once the hop into it was trained ahead and succeeded), nothing
-    is trained twice, and DiRL's books are the serial search's."""
+    """Two chains of three hops: each chain's next hop trains as soon as the hop before it
+    ends (a hop's vertex is ready once the hop into it was trained ahead and succeeded), so
+    neither chain waits for the other; nothing is trained twice, and DiRL's books are the
+    serial search's."""
     import numpy as np
     from test_learn import tiny_config
 
@@ -426,22 +451,30 @@ def test_the_hops_of_parallel_chains_train_at_once_with_the_serial_results(
     g = AbstractGraph(2, V, E, "S", frozenset({"T"}))
     sw = Switch("S", chains, ([[1.5, 1.5]], [[6.5, 1.5]]))
     f = envs.edge_env_factory("dirl9", initial=src)
-    batches: list[set[Any]] = []
+    batches: list[list[Any]] = []
     ahead = Session.train_ahead
-    monkeypatch.setattr(
-        Session, "train_ahead", lambda s, edges: (batches.append(set(edges)), ahead(s, edges))[1]
-    )
+
+    def spy(s: Session, edges: list[Any], then: Any = None) -> None:
+        batches.append(list(edges))
+
+        def more() -> list[Any]:
+            new = then()
+            batches[-1].extend(e for e in new if e not in batches[-1])
+            return new
+
+        ahead(s, edges, more)
+
+    monkeypatch.setattr(Session, "train_ahead", spy)
     cfg = tiny_config(edge_horizon=40, edge_timesteps=2048, deterministic=False)
     one = get_learner("dirl", cfg).learn(g, f, switches=[sw], seed=0)
     batches.clear()
     two = get_learner("dirl", cfg).learn(g, f, switches=[sw], seed=0, executor=pool)
     assert all(r.successes > 0 for r in one.rollouts.values())  # every hop is reached
-    trained = [b for b in batches if len(b) > 1]
-    assert trained == [
-        {("S", "A"), ("S", "B")},
-        {("A", "A2"), ("B", "B2")},
-        {("A2", "T"), ("B2", "T")},
-    ]
+    # one batch: each chain's next hop joins it as the hop before it ends
+    first, *rest = [b for b in batches if b]
+    assert first[:2] == [("S", "A"), ("S", "B")] and not rest, batches
+    assert set(first[2:4]) == {("A", "A2"), ("B", "B2")}
+    assert set(first[4:]) == {("A2", "T"), ("B2", "T")}
     assert one.history == two.history and one.timesteps == two.timesteps
     for e, ro in one.rollouts.items():
         assert np.array_equal(ro.success, two.rollouts[e].success), e

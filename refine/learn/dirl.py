@@ -40,6 +40,13 @@ class DiRL(Learner):
         on_chain = {a for a, _ in chained}
         joins = {} if session.replays else chain_joins(session.switches)
         ended = False  # a final vertex was popped: only the chains are finished
+
+        def fresh(es: list[EdgeKey]) -> list[EdgeKey]:
+            return [e for e in es if e not in reuse and e not in session.done]
+
+        def beside() -> list[EdgeKey]:  # chain hops out of other vertices, at once
+            return fresh(_beside(session, heap, finished, parent, chained, joins, reuse))
+
         while heap:
             c, u = heapq.heappop(heap)
             if u in finished or (ended and u not in on_chain):
@@ -61,10 +68,8 @@ class DiRL(Learner):
                 if (u, v) in chained or (v not in finished and not ended)
             ]
             edges = [e for e in edges if not _deferred(session, e, reuse.get(e))]
-            now = list(edges)
-            if session.executor is not None:  # chain hops out of other vertices, at once
-                now += _beside(session, heap, finished, parent, chained, joins, reuse)
-            session.train_ahead([e for e in now if e not in reuse and e not in session.done])
+            if session.executor is not None:
+                session.train_ahead(list(dict.fromkeys(fresh(edges) + beside())), then=beside)
             for e in edges:
                 v = e[1]
                 if e in reuse:

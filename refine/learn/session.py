@@ -247,22 +247,40 @@ class Session:
         self._count(edge, tr, tr.timesteps - before)
         return tr.policy
 
-    def train_ahead(self, edges: list[EdgeKey]) -> None:
+    def train_ahead(
+        self, edges: list[EdgeKey], then: Callable[[], list[EdgeKey]] | None = None
+    ) -> None:
         """With an executor, train ``edges`` (independent: they start from their sources' pools)
         as jobs at once; :meth:`final_eval` books each as if it had been trained just before
-        (without one, nothing: each edge is trained by :meth:`train` in its turn)."""
+        (without one, nothing: each edge is trained by :meth:`train` in its turn). As each job
+        ends, ``then()`` names the edges its outcome made ready (a chain's next hop): they are
+        trained too, on the first worker free, so chains do not wait for each other."""
         if self.executor is None or len(edges) < 2:
             return
         factory, log_dir = Shared(self.factory), self.config.log_dir
-        jobs = [
-            Job(f"{a}->{b}", train_edge_job, (self.job((a, b)), factory, log_dir)) for a, b in edges
-        ]
-        for e, job, done in zip(edges, jobs, self.executor.map(jobs), strict=True):
+        order, failed = list(edges), []
+
+        def job(e: EdgeKey) -> Job[TrainedEdge]:
+            return Job(f"{e[0]}->{e[1]}", train_edge_job, (self.job(e), factory, log_dir))
+
+        jobs = [job(e) for e in order]
+
+        def ended(i: int, done: TrainedEdge | JobFailed) -> list[Job[TrainedEdge]]:
             if isinstance(done, JobFailed):
-                raise LearnError(f"training edge {e[0]} -> {e[1]} failed: {done}")
-            self.done[e] = done
-            self.policies[e] = done.policy
-            self._remember(job.args[0], done)  # as a trainer's here: later calls reuse it
+                failed.append(f"training edge {order[i][0]} -> {order[i][1]} failed: {done}")
+                return []
+            self.done[order[i]] = done
+            self.policies[order[i]] = done.policy
+            self._remember(jobs[i].args[0], done)  # as a trainer's here: later calls reuse it
+            new = [] if then is None or failed else [e for e in then() if e not in order]
+            order.extend(new)
+            added = [job(e) for e in new]
+            jobs.extend(added)
+            return added
+
+        self.executor.map(list(jobs), on_done=ended)
+        if failed:
+            raise LearnError(failed[0])
 
     def _count(self, edge: EdgeKey, tr: EdgeTrainer, done: int) -> None:
         self.timesteps[edge] = tr.timesteps

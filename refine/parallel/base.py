@@ -25,8 +25,6 @@ from typing import Any, Generic, TypeVar
 from spectrl.errors import AutoSpecError
 
 T = TypeVar("T")
-#: ``on_done(index, outcome)``: a job of the batch has ended
-Done = Callable[[int, Any], None]
 R = TypeVar("R", covariant=True)
 
 
@@ -42,6 +40,11 @@ class Job(Generic[R]):
     fn: Callable[..., R]
     args: tuple[Any, ...] = ()
     kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+#: ``on_done(index, outcome)``: a job of the batch has ended; the jobs it returns (if any) are
+#: run too, numbered on from the batch's (work that waited for this outcome streams in)
+Done = Callable[[int, Any], Sequence[Job[Any]] | None]
 
 
 @dataclass(frozen=True)
@@ -119,7 +122,8 @@ class Executor(ABC):
     @abstractmethod
     def map(self, jobs: Sequence[Job[T]], on_done: Done | None = None) -> list[T | JobFailed]:
         """Run every job; outcomes in the jobs' order. ``on_done(i, outcome)`` is called here
-        as each job ends (in the order they end), so results can be saved as they come."""
+        as each job ends (in the order they end), so results can be saved as they come; the
+        jobs it returns join the batch at once (outcomes in the order they were added)."""
 
     def close(self) -> None:
         return None
@@ -142,15 +146,24 @@ class SerialExecutor(Executor):
     backend = "serial"
 
     def map(self, jobs: Sequence[Job[T]], on_done: Done | None = None) -> list[T | JobFailed]:
+        todo: list[Job[Any]] = list(jobs)
         out: list[T | JobFailed] = []
-        for i, job in enumerate(jobs):
-            out.append(_serially(job, self.retries))
-            if on_done is not None:
-                on_done(i, out[-1])
+        while len(out) < len(todo):
+            out.append(_serially(todo[len(out)], self.retries))
+            tell(on_done, todo, len(out) - 1, out[-1])
         return out
 
     def describe(self) -> str:
         return "this process"
+
+
+def tell(on_done: Done | None, jobs: list[Job[Any]], i: int, outcome: Any) -> range:
+    """Report job ``i``'s outcome; the jobs ``on_done`` adds are appended to ``jobs``, and their
+    indices returned."""
+    n = len(jobs)
+    if on_done is not None:
+        jobs.extend(on_done(i, outcome) or ())
+    return range(n, len(jobs))
 
 
 def _serially(job: Job[T], retries: int) -> T | JobFailed:

@@ -15,7 +15,7 @@ import os
 import threading
 import time
 from collections.abc import Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from types import TracebackType
 from typing import Any
@@ -30,6 +30,7 @@ from refine.parallel.base import (
     current_job,
     failure_text,
     run_job,
+    tell,
 )
 
 LOG = logging.getLogger(__name__)
@@ -75,11 +76,6 @@ class _Relay(logging.Handler):
             logger.handle(record)
 
 
-def _tell(on_done: Done | None, i: int, outcome: Any) -> None:
-    if on_done is not None:
-        on_done(i, outcome)
-
-
 class ProcessExecutor(Executor):
     """``workers`` processes of this machine. A job that raises is tried again; a worker that
     dies breaks the pool, which is replaced, and the jobs unfinished in it run again one at a
@@ -108,50 +104,65 @@ class ProcessExecutor(Executor):
 
     def map(self, jobs: Sequence[Job[T]], on_done: Done | None = None) -> list[T | JobFailed]:
         done: dict[int, T | JobFailed] = {}
-        tries = [0] * len(jobs)
-        todo, alone = list(range(len(jobs))), False
+        todo_jobs: list[Job[Any]] = list(jobs)
+        tries = [0] * len(todo_jobs)
+        todo, alone = list(range(len(todo_jobs))), False
         while todo:
             # after a worker died, the unfinished jobs run one at a time, so that a death is
             # charged to the job that caused it and not to the jobs beside it
             rounds = [[i] for i in todo] if alone else [todo]
             todo = []
             for batch in rounds:
-                again, broken = self._round(jobs, batch, done, tries, on_done)
+                again, broken = self._round(todo_jobs, batch, done, tries, on_done, alone)
                 todo += again
                 alone = alone or broken
             todo.sort()
-        return [done[i] for i in range(len(jobs))]
+        return [done[i] for i in range(len(todo_jobs))]
 
     def _round(
         self,
-        jobs: Sequence[Job[T]],
+        jobs: list[Job[Any]],
         batch: list[int],
-        done: dict[int, T | JobFailed],
+        done: dict[int, Any],
         tries: list[int],
         on_done: Done | None,
+        alone: bool,
     ) -> tuple[list[int], bool]:
-        """Run ``batch`` at once; the jobs to try again, and whether the pool broke."""
+        """Run ``batch`` at once, and the jobs ``on_done`` adds as the batch's jobs end (in the
+        next rounds, when jobs run one at a time); the jobs to try again, and whether the pool
+        broke."""
         futures = self._submit(jobs, batch)
-        again, broken = [], False
-        for fut in as_completed(futures):
-            i = futures[fut]
-            try:
-                done[i] = fut.result()
-                _tell(on_done, i, done[i])
-                continue
-            except BrokenProcessPool:
-                broken, error = True, DIED
-                if len(batch) > 1:  # whose fault is unknown: no one's try counts
-                    again.append(i)
+        again: list[int] = []
+        broken, size = False, len(batch)
+        while futures:
+            ended, _ = wait(futures, return_when=FIRST_COMPLETED)
+            for fut in sorted(ended, key=futures.__getitem__):
+                i = futures.pop(fut)
+                try:
+                    done[i] = fut.result()
+                    added = tell(on_done, jobs, i, done[i])
+                    tries += [0] * len(added)
+                    if alone or broken:
+                        again += added
+                    elif added:
+                        futures.update(self._submit(jobs, list(added)))
+                        size += len(added)
                     continue
-            except Exception as exc:  # the job raised in its worker
-                error = failure_text(exc)
-            tries[i] += 1
-            if tries[i] > self.retries:
-                done[i] = JobFailed(jobs[i].name, tries[i], error)
-                _tell(on_done, i, done[i])
-            else:
-                again.append(i)
+                except BrokenProcessPool:
+                    broken, error = True, DIED
+                    if size > 1:  # whose fault is unknown: no one's try counts
+                        again.append(i)
+                        continue
+                except Exception as exc:  # the job raised in its worker
+                    error = failure_text(exc)
+                tries[i] += 1
+                if tries[i] > self.retries:
+                    done[i] = JobFailed(jobs[i].name, tries[i], error)
+                    added = tell(on_done, jobs, i, done[i])
+                    tries += [0] * len(added)
+                    again += added
+                else:
+                    again.append(i)
         if broken:
             LOG.warning(
                 "a worker process died; %d unfinished job(s) run again, one at a time: %s",

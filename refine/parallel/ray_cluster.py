@@ -20,6 +20,7 @@ from refine.parallel.base import (
     T,
     failure_text,
     run_job,
+    tell,
 )
 
 
@@ -56,8 +57,8 @@ class RayExecutor(Executor):
         )
 
     def map(self, jobs: Sequence[Job[T]], on_done: Done | None = None) -> list[T | JobFailed]:
-        ray = _ray()
-        index = {self._task.remote(job): i for i, job in enumerate(jobs)}
+        ray, todo = _ray(), list(jobs)
+        index = {self._task.remote(job): i for i, job in enumerate(todo)}
         out: dict[int, T | JobFailed] = {}
         waiting = list(index)
         while waiting:
@@ -66,10 +67,12 @@ class RayExecutor(Executor):
             try:
                 out[i] = ray.get(ready[0])
             except Exception as exc:  # RayTaskError (the job raised), WorkerCrashedError, ...
-                out[i] = JobFailed(jobs[i].name, self.retries + 1, failure_text(exc))
-            if on_done is not None:
-                on_done(i, out[i])
-        return [out[i] for i in range(len(jobs))]
+                out[i] = JobFailed(todo[i].name, self.retries + 1, failure_text(exc))
+            for k in tell(on_done, todo, i, out[i]):
+                ref = self._task.remote(todo[k])
+                index[ref] = k
+                waiting.append(ref)
+        return [out[i] for i in range(len(todo))]
 
     def close(self) -> None:
         if self._started:
