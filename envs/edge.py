@@ -7,8 +7,9 @@ the regions live in ("spec space"), ``(N, state_dim)`` float64 arrays.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,7 +33,8 @@ class EdgeEnvFactory(Protocol):
       ``(num_envs, state_dim)`` array: row ``k`` for env ``k``), observes ``target`` (the
       observation is built relative to it), is rewarded and terminated by ``task`` (``None``: no
       reward, no termination) and is truncated after ``max_episode_steps``; done envs reset
-      automatically (SB3 convention). ``seed`` makes it reproducible.
+      automatically (SB3 convention), the state each ended in kept in its step info
+      (``"terminal_state"``, read by :func:`stepped`). ``seed`` makes it reproducible.
     * ``states(venv)``: the current spec-space states of all envs, ``(num_envs, state_dim)``.
     * ``set_targets(venv, targets)``: change the observed target of every env now
       (``(num_envs, state_dim)``) and return the current observations under the new targets;
@@ -69,6 +71,22 @@ class EdgeEnvFactory(Protocol):
     def states(self, venv: VecEnv) -> FloatArray: ...
 
     def set_targets(self, venv: VecEnv, targets: FloatArray) -> NDArray[np.float32]: ...
+
+
+def stepped(
+    factory: EdgeEnvFactory, venv: VecEnv, dones: NDArray[np.bool_], infos: Sequence[dict[str, Any]]
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """The states after a step of ``venv`` (its ``dones`` and ``infos``) and the envs whose
+    episodes ended at it. Those have already been reset, so their rows are the states they
+    ended in: a run is judged on the state its environment ended it in (a goal that ends the
+    episode counts), and on nothing after it."""
+    states = factory.states(venv)
+    over = np.asarray(dones, dtype=bool).copy()
+    for k in np.flatnonzero(over).tolist():
+        final = infos[k].get("terminal_state")
+        if final is not None:
+            states[k] = final
+    return states, over
 
 
 # ---------------------------------------------------------------------------- replay extension

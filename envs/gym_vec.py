@@ -214,8 +214,10 @@ class GymReplayVecEnv(EdgeVecEnv):
         tps = np.array([e.target_point for e in p], dtype=np.float64).reshape(
             len(p), self.state_dim
         )
+        over = np.zeros(len(idx), dtype=bool)
         while True:
             follow.observe(self.states[idx])
+            follow.stop(over)  # judged on the state its episode ended in, not after it
             if not follow.alive.any():
                 break
             live = np.flatnonzero(follow.alive)
@@ -233,9 +235,8 @@ class GymReplayVecEnv(EdgeVecEnv):
             used[live] += 1
             over = np.zeros(len(idx), dtype=bool)
             over[live] = term | trunc  # the environment's episode is over: nothing to hand over
-            follow.stop(over)
             follow.tick()
-        return follow.completed, used
+        return follow.completed & ~over, used  # an episode over at the hand-over: no edge run
 
     def _start(
         self, idx: list[int], seeds: list[int | None], options: list[dict[str, Any]]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from envs.errors import EnvError
 from envs.gym_replay import GymReplayFactory
 from envs.observe import FunctionRef, bounds_region, observer_for, outward, show_box
 from envs.types import FloatArray
@@ -42,11 +44,15 @@ def import_modules(table: EnvTable) -> None:
             ) from exc
 
 
+#: the action spaces stable-baselines3's PPO acts in
+ACTIONS = (gym.spaces.Box, gym.spaces.Discrete, gym.spaces.MultiDiscrete, gym.spaces.MultiBinary)
+
+
 def check_id(table: EnvTable) -> gym.envs.registration.EnvSpec:
     """Gymnasium's registration of the id; an unknown id gets Gymnasium's own message."""
     import_modules(table)
     try:
-        return gym.spec(table.id)
+        registered = gym.spec(table.id)
     except gym.error.Error as exc:
         hint = (
             ""
@@ -54,6 +60,16 @@ def check_id(table: EnvTable) -> gym.envs.registration.EnvSpec:
             else "; if a package registers it, name that package in [env].modules"
         )
         raise table.error("id", f"{exc}{hint}") from exc
+    point = registered.entry_point
+    where = point.split(":")[0] if isinstance(point, str) else getattr(point, "__module__", "")
+    if table.workers and where in ("__main__", "__mp_main__"):
+        raise table.error(
+            "workers",
+            f"{table.id} is registered by the script that runs (its entry point is in "
+            "__main__), which worker processes do not run; register it in a module named in "
+            "[env].modules, or set workers = 0",
+        )
+    return registered
 
 
 @dataclass(frozen=True)
@@ -67,7 +83,15 @@ class MakeEnv:
     def __call__(self) -> gym.Env[Any, Any]:
         for name in self.modules:
             importlib.import_module(name)
-        return gym.make(self.id, **dict(self.kwargs))
+        try:
+            return gym.make(self.id, **dict(self.kwargs))
+        except (gym.error.NameNotFound, gym.error.NamespaceNotFound) as exc:
+            # checked in the main process, so this is a worker the caller's script is not in
+            raise EnvError(
+                f"{self.id} is not registered in this process (pid {os.getpid()}): worker "
+                "processes import only [env].modules, not the script that registered it; "
+                "register the id in a module and name it in [env].modules"
+            ) from exc
 
 
 def check_regions(spec: Spec, table: EnvTable, box: Region, shown: str) -> None:
@@ -123,6 +147,13 @@ def make_env(table: EnvTable) -> tuple[MakeEnv, gym.Env[Any, Any]]:
 def horizon_of(table: EnvTable, registered: Any) -> int:
     limit = table.make_kwargs().get("max_episode_steps", registered.max_episode_steps)
     if table.horizon is not None:
+        if isinstance(limit, int) and table.horizon > limit:  # its TimeLimit would cut each edge
+            raise table.error(
+                "horizon",
+                f"{table.horizon} steps per edge, but {table.id} ends its episodes after {limit} "
+                f"steps; give horizon <= {limit}, or raise the limit with "
+                f"kwargs = {{ max_episode_steps = {table.horizon} }}",
+            )
         return table.horizon
     if not isinstance(limit, int) or limit < 1:
         raise table.error(
@@ -138,6 +169,13 @@ def factory_for(spec: Spec, table: EnvTable) -> tuple[GymReplayFactory, EnvTable
     registered = check_id(table)
     recipe, env = make_env(table)
     try:
+        if not isinstance(env.action_space, ACTIONS):
+            raise table.error(
+                "id",
+                f"{table.id} acts in {env.action_space}, which PPO cannot: its action space "
+                "must be a Box, Discrete, MultiDiscrete or MultiBinary (wrap the env to "
+                "flatten it, and name the wrapper's id)",
+            )
         observe, feats, (lo, hi) = observer_for(table, env.observation_space, spec.dim)
         try:
             observe(env.reset(seed=0)[0])

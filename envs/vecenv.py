@@ -5,7 +5,8 @@ with a vectorised task hook (:class:`envs.types.TaskFn`) called once per step on
 before and after it. What differs between environments is how a batch moves and how an episode
 starts; the SB3 conventions are written once here:
 
-* a done env resets at once and its last observation is in ``infos[k]["terminal_observation"]``;
+* a done env resets at once and its last observation is in ``infos[k]["terminal_observation"]``,
+  its last spec-space state in ``infos[k]["terminal_state"]`` (:func:`envs.edge.stepped`);
 * ``infos[k]["TimeLimit.truncated"]`` says whether the episode was cut (horizon or the
   environment's own truncation) rather than ended (task or the environment's termination);
 * env ``k`` is seeded with ``seed + k`` (``VecEnv.seed``), used at its next reset.
@@ -121,6 +122,7 @@ class EdgeVecEnv(VecEnv):
             term_obs = self.observations()
             for k in done_idx:
                 infos[k]["terminal_observation"] = term_obs[k]
+                infos[k]["terminal_state"] = self.states[k].copy()
                 infos[k]["TimeLimit.truncated"] = bool(cut[k])
             fresh = self._start(done_idx, [None] * len(done_idx), [{} for _ in done_idx])
             for k, info in zip(done_idx, fresh, strict=True):

@@ -187,6 +187,8 @@ def run_target(
         target, config = target or DEFAULT_SCENARIO, config or RunConfig()
         tgt = resolve(target, config.layout_seed)
         path = Path(out) if out is not None else default_out(target, config.seed)
+        if target.endswith(".toml") or Path(target).exists():  # --resume from any directory
+            target = str(Path(target).resolve())
         run = RunDir.create(path, target, config, tgt.spec.to_toml())
     try:
         if resume and (run.path / "spec.toml").read_text(encoding="utf-8") != tgt.spec.to_toml():
@@ -300,6 +302,8 @@ def _announce(ctx: _Run, config: RunConfig) -> None:
         )
     else:
         LOG.info("budget: at most %d timesteps per edge", b["per_edge_at_most"])
+    for line in ctx.tgt.notes:  # what was checked of the environment, and how edges start
+        LOG.info("%s", line)
 
 
 def _coarse(ctx: _Run, partial: dict[EdgeKey, EdgePolicy]) -> LearnResult:

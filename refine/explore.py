@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from envs.edge import EdgeEnvFactory, replays
+from envs.edge import EdgeEnvFactory, replays, stepped
 from envs.types import FloatArray
 from refine.funnel import Box, funnel
 from refine.learn.task import EdgeTask
@@ -259,8 +259,8 @@ def _round(
             fresh = _actions(venv.action_space, n, rng)
             keep = rng.random(n) < config.persist
             act = np.where(keep.reshape(-1, *([1] * (act.ndim - 1))), act, fresh)
-            venv.step(act)
-            X = factory.states(venv)
+            out = venv.step(act)
+            X, over = stepped(factory, venv, out[2], out[3])
             walks.append(X)
             alive &= task.safe.contains(X) | task.target.contains(X)
             archive.visit(X[alive])
@@ -276,6 +276,7 @@ def _round(
                 archive.add(c, X[j].copy(), origin[j], seg[1:] if len(seg) > 1 else seg)
                 archive.moves.add((origin[j], c))
                 origin[j], seg_start[j] = c, t
+            alive &= ~over  # the environment ended the walk: it goes on from a reset
     finally:
         venv.close()
     return None

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -15,7 +16,11 @@ from envs.gym_replay import GymReplayFactory
 from envs.thirdparty import factory_for, outward
 from refine.app import resolve
 from refine.cli import main
+from refine.learn.path import run_path
+from refine.learn.rollouts import run_edge
 from spectrl.errors import SpecError
+from spectrl.graph import AbstractGraph
+from spectrl.regions import Region
 from spectrl.specfile import load_spec, loads_spec
 
 SPEC = """name = "tiny"
@@ -102,7 +107,26 @@ ERRORS = [
         "hi: expected 2 numbers (dim = 2)",
     ),
     (('modules = ["tests.tiny_env"]', "modules = ['a b']"), ":8:1: [env].modules:", "not a module"),
+    (
+        (HORIZON, f"{HORIZON}\nkwargs = {{ tuple_actions = true }}"),
+        ":7:1: [env].id:",
+        "which PPO cannot: its action space must be a Box, Discrete, MultiDiscrete or MultiBinary",
+    ),
+    (
+        ('id = "tinyenvs/Point-v0"', 'id = "tinyenvs/Script-v0"\nworkers = 1'),
+        ":8:1: [env].workers:",
+        "is registered by the script that runs (its entry point is in __main__)",
+    ),
 ]
+
+
+def _scripted() -> tests.tiny_env.TinyPoint:
+    return tests.tiny_env.TinyPoint()
+
+
+_scripted.__module__ = "__main__"  # as if the user's script had registered the id
+if "tinyenvs/Script-v0" not in gym.registry:
+    gym.register("tinyenvs/Script-v0", entry_point=_scripted, max_episode_steps=40)
 
 
 @pytest.mark.parametrize(("change", "where", "what"), ERRORS)
@@ -249,12 +273,77 @@ def test_worker_processes_step_like_this_process() -> None:
     assert np.array_equal(out[0], out[1])
 
 
-def test_a_third_party_env_through_the_cli_is_certified(tmp_path: Path) -> None:
-    p = _write(tmp_path, SPEC)
+class _Push:
+    """A policy that always moves by ``(dx, 0)``."""
+
+    def __init__(self, dx: float) -> None:
+        self.dx = dx
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        return np.tile(np.array([[self.dx, 0.0]], np.float32), (len(obs), 1))
+
+
+def _tiny(limit: int, **kwargs: object) -> GymReplayFactory:
+    def make() -> object:
+        return gym.make("tinyenvs/Point-v0", max_episode_steps=limit, **kwargs)
+
+    return GymReplayFactory(make, lambda o: np.asarray(o, np.float64), 2, 20)
+
+
+def test_a_run_is_judged_on_the_state_its_environment_ended_it_in() -> None:
+    """An env that terminates on reaching its goal resets at once: the state it ended in is
+    what the run is judged on (it was judged on the reset state, and never succeeded)."""
+    f = _tiny(40, end_x=2.0)
+    U, far = Region.universe(2), Region.box([2, -4], [3, 4])
+    starts = f.initial_states(np.random.default_rng(0), 16)
+    ro = run_edge(f, _Push(1.0), ("S", "F"), far, U, np.array([2.5, 0.5]), starts, 20, 0)
+    assert ro.successes == 16 and all(far.contains(t[-1:])[0] for t in ro.trajectories)
+    f.close()
+
+
+def test_a_path_ends_where_its_environment_ends_the_episode() -> None:
+    """Out to FAR and back home takes 4 or more steps of 0.5; an env cut at 3 resets into
+    START, which is HOME, and must not count as home (it did: the run went on from the
+    reset)."""
+    home, far = Region.box([0, 0], [1, 1]), Region.box([2, 0], [3, 1])
+    U = Region.universe(2)
+    g = AbstractGraph(
+        2, {"S": home, "F": far, "H": home}, {("S", "F"): U, ("F", "H"): U}, "S", frozenset({"H"})
+    )
+    pols = {("S", "F"): _Push(1.0), ("F", "H"): _Push(-1.0)}
+    tps = {("S", "F"): np.array([2.5, 0.5]), ("F", "H"): np.array([0.5, 0.5])}
+    for limit, want in ((3, 0.0), (40, 1.0)):
+        f = _tiny(limit)
+        runs = run_path(f, g, ["S", "F", "H"], pols, tps, 32, 0, 20)
+        assert runs.p_hat == want, limit
+        assert all(len(t) <= limit + 1 for t in runs.trajectories)
+        f.close()
+
+
+def test_a_horizon_past_the_environments_limit_is_refused(tmp_path: Path) -> None:
+    p = _write(tmp_path, SPEC.replace(HORIZON, "horizon = 50"))  # the id's limit is 40
+    with pytest.raises(SpecError) as err:
+        resolve(str(p))
+    msg = str(err.value)
+    assert f"{p}:9:1: [env].horizon: 50 steps per edge, but tinyenvs/Point-v0 ends" in msg
+    assert "kwargs = { max_episode_steps = 50 }" in msg
+    ok = SPEC.replace(HORIZON, "horizon = 50\nkwargs = { max_episode_steps = 50 }")
+    assert resolve(str(_write(tmp_path, ok, "ok.toml"))).factory.horizon == 50
+
+
+def test_a_third_party_env_through_the_cli_is_certified(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _write(tmp_path, SPEC)
+    monkeypatch.chdir(tmp_path)
     out = tmp_path / "run"
-    args = ["run", str(p), "--timesteps", "1024", "--n-eval", "16", "--max-refinements", "1"]
+    args = ["run", "spec.toml", "--timesteps", "1024", "--n-eval", "16", "--max-refinements", "1"]
     assert main([*args, "--out", str(out), "--no-progress", "--quiet", "--seed", "1"]) == 0
     assert main(["--verify", str(out / "certified.json")]) == 0
+    log = (out / "refinement.log").read_text()
+    assert "100 of 100 reset states of tinyenvs/Point-v0 (100%) lie in β(START)" in log
+    monkeypatch.chdir(tmp_path / "run")  # the spec file was named relative to tmp_path
+    assert main(["run", "--out", str(out), "--resume", "--quiet", "--no-progress"]) == 0
     meta = json.loads((out / "certified.json").read_text())["meta"]
     recorded = loads_spec(meta["spec_toml"])
     assert recorded.env_table is not None and recorded.env_table.id == "tinyenvs/Point-v0"

@@ -14,10 +14,17 @@ class TinyPoint(gym.Env[Any, NDArray[np.float32]]):
     """A point in [-4, 4]^2 moved by ``0.5 * action`` (observation bounds ±4.1 in float32, as
     most Gymnasium envs have: not short rationals); reset draws the start uniformly in
     ``[start_lo, start_hi]^2``.
-    ``dict_obs``: observe ``{"pos": (x, y), "noise": (1,)}`` instead of a Box."""
+    ``dict_obs``: observe ``{"pos": (x, y), "noise": (1,)}`` instead of a Box; ``end_x``: the
+    episode terminates once ``x >= end_x`` (a goal that ends the episode); ``tuple_actions``: an
+    action space PPO cannot act in."""
 
     def __init__(
-        self, start_lo: float = 0.0, start_hi: float = 1.0, dict_obs: bool = False
+        self,
+        start_lo: float = 0.0,
+        start_hi: float = 1.0,
+        dict_obs: bool = False,
+        end_x: float | None = None,
+        tuple_actions: bool = False,
     ) -> None:
         box = gym.spaces.Box(-4.1, 4.1, shape=(2,), dtype=np.float32)
         self.observation_space: gym.spaces.Space[Any] = (
@@ -25,8 +32,11 @@ class TinyPoint(gym.Env[Any, NDArray[np.float32]]):
             if dict_obs
             else box
         )
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.action_space: gym.spaces.Space[Any] = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        if tuple_actions:
+            self.action_space = gym.spaces.Tuple((self.action_space, gym.spaces.Discrete(2)))
         self.lo, self.hi, self.dict_obs = float(start_lo), float(start_hi), dict_obs
+        self.end_x = end_x
         self.pos = np.zeros(2)
 
     def _obs(self) -> Any:
@@ -43,7 +53,8 @@ class TinyPoint(gym.Env[Any, NDArray[np.float32]]):
     def step(self, action: NDArray[np.float32]) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         a = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
         self.pos = np.clip(self.pos + 0.5 * a, -4.0, 4.0)
-        return self._obs(), 0.0, False, False, {}
+        ended = self.end_x is not None and bool(self.pos[0] >= self.end_x)
+        return self._obs(), 0.0, ended, False, {}
 
 
 def set_state(env: gym.Env[Any, Any], state: NDArray[np.float64]) -> Any:

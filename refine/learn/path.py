@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.edge import EdgeEnvFactory
+from envs.edge import EdgeEnvFactory, stepped
 from envs.types import BoolArray, FloatArray, IntArray
 from refine.learn.plan import Plan, Route, Successor
 from refine.learn.rollouts import BatchPolicy
@@ -116,8 +116,13 @@ def run_path(
             venv.reset()
             S[0] = factory.states(venv)
             free = unsticker(unstick, n, venv.action_space, seed)
+            over = np.zeros(n, dtype=bool)  # the environment ended the episode at the last step
             for t in range(total + 1):
                 end[follow.observe(S[t])] = t
+                if over.any():  # judged on the state it ended in, and on nothing after it
+                    gone = over & follow.alive
+                    follow.stop(gone)
+                    end[gone] = t
                 live = np.flatnonzero(follow.alive)
                 new = live[~entered[follow.segment[live], live]]
                 arrive[follow.segment[new], new] = S[t, new]
@@ -128,8 +133,8 @@ def run_path(
                 act = np.zeros((n, *np.shape(venv.action_space.sample())), dtype=np.float32)
                 for i, runs in follow.groups():
                     act[runs] = policies[edges[i]].act(obs[runs], deterministic)
-                venv.step(act if free is None else free(S[t], act, follow.alive))
-                S[t + 1] = factory.states(venv)
+                out = venv.step(act if free is None else free(S[t], act, follow.alive))
+                S[t + 1], over = stepped(factory, venv, out[2], out[3])
                 follow.tick()
         finally:
             venv.close()

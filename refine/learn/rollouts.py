@@ -16,7 +16,7 @@ from typing import cast
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
-from envs.edge import BatchPolicy, EdgeEnvFactory, Prefix, ReplayEdgeEnvFactory
+from envs.edge import BatchPolicy, EdgeEnvFactory, Prefix, ReplayEdgeEnvFactory, stepped
 from envs.types import BoolArray, FloatArray
 from refine.learn.seeding import seeded
 from refine.learn.stats import wilson_interval
@@ -212,8 +212,9 @@ def run_edge(
                     act = free(S[t - 1], act, live)
                 out = venv.step(act)
                 obs = np.asarray(out[0], dtype=np.float32)
-                S[t] = factory.states(venv)
+                S[t], over = stepped(factory, venv, out[2], out[3])
                 ends.observe(t, S[t])
+                ends.stop(t, over)  # the environment ended the episode: the run is over
                 if ends.done.all():
                     last = t
                     break
@@ -242,6 +243,12 @@ class _Ends:
         k = go[hit]
         self.success[k] = inside[hit]
         self.left[k] = ~inside[hit]
+        self.end[k] = t
+        self.done[k] = True
+
+    def stop(self, t: int, runs: BoolArray) -> None:
+        """End ``runs`` at step ``t`` unless they have ended: neither reached nor left."""
+        k = np.flatnonzero(runs & ~self.done)
         self.end[k] = t
         self.done[k] = True
 
