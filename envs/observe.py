@@ -120,8 +120,13 @@ def observer_for(
             what = "the observation" if key is None else f"observation[{key!r}]"
             raise table.error(
                 "map",
-                f"{what} has {n} coordinates but dim = {dim}; choose {dim} of them with "
-                f"indices (e.g. map = {list(range(min(dim, n)))})",
+                (
+                    f"{what} has {n} coordinates but dim = {dim}; choose {dim} of them with "
+                    f"indices (e.g. map = {list(range(dim))})"
+                    if n > dim
+                    else f"{what} has {n} coordinates but dim = {dim}; give dim <= {n}, or "
+                    f'compute {dim} numbers from it with map = "package.module:function"'
+                ),
             )
         indices_l = list(range(n))
     else:

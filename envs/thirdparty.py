@@ -180,7 +180,9 @@ def factory_for(spec: Spec, table: EnvTable) -> tuple[GymReplayFactory, EnvTable
         try:
             observe(env.reset(seed=0)[0])
         except Exception as exc:
-            raise table.error("map", f"cannot read a reset observation: {exc}") from exc
+            raise table.error(
+                "map", f"cannot read a reset observation: {type(exc).__name__}: {exc}"
+            ) from exc
     finally:
         env.close()
     if table.map is None:  # a Box of dim coordinates, read as it is: say so in the record

@@ -282,7 +282,8 @@ class _Reader:
         if v is None:
             return None
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            raise self.fail(what, f"expected an integer from {lo} to {hi}, got {v!r}")
+            shown = str(float(v)) if isinstance(v, Fraction) else repr(v)  # TOML's decimals
+            raise self.fail(what, f"expected an integer from {lo} to {hi}, got {shown}")
         return v
 
     def indices(self, v: Any) -> tuple[int, ...]:

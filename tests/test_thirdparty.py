@@ -98,6 +98,7 @@ ERRORS = [
     ),
     ((HORIZON, f"{HORIZON}\nwat = 3"), ":10:1: [env].wat:", "unknown field 'wat'"),
     ((HORIZON, "horizon = 0"), ":9:1: [env].horizon:", "expected an integer from 1"),
+    ((HORIZON, "horizon = 40.5"), ":9:1: [env].horizon:", "to 10000000, got 40.5"),
     ((HORIZON, f"{HORIZON}\nmap = 'nomodule'"), ":10:1: [env].map:", "'package.module:function'"),
     ((HORIZON, f"{HORIZON}\nworkers = true"), ":10:1: [env].workers:", "expected an integer"),
     ((HORIZON, f"{HORIZON}\nkwargs = {{ a = nan }}"), ":10:1: [env].kwargs:", "kwargs.a is nan"),
