@@ -142,15 +142,21 @@ class RunDirHooks(RunHooks):
     def on_accept(self, run: RefinementRun, step: AcceptedStep) -> None:
         c, ch = self.ctx, run.chain
         c.book.record(f"step {step.index}: {step.procedure}", run.result, c.run.seconds())
+        # drawn before the checkpoint: a run killed between the two redoes the step on resume
+        # (the same step, the same picture); drawn after, the picture would be lost for good
+        self._draw(run, step)
         where = c.commit(
             "refine", ch, run.result.policies, run.tried, run.attempts, retried=run.retried
         )
         LOG.info("checkpoint %s: %d verified steps (%s)", where.name, step.index, c.run.path)
-        before, self.before = self.before, run.result
+        self.before = run.result
+
+    def _draw(self, run: RefinementRun, step: AcceptedStep) -> None:
+        c, ch = self.ctx, run.chain
         if self.bounds is None:
             return
         picture = c.run.path / f"regions_step{step.index}.png"
-        try:  # the step is saved first: a picture that cannot be drawn costs only itself
+        try:  # a picture that cannot be drawn costs only itself
             plot_refinement(
                 ch.graphs[-2],
                 ch.graphs[-1],
@@ -159,7 +165,7 @@ class RunDirHooks(RunHooks):
                 f"step {step.index}: {step.description}",
                 self.background,
                 coords=c.tgt.spec.coords,
-                evidence=before.rollouts.get(step.edge),
+                evidence=self.before.rollouts.get(step.edge),
                 procedure=step.procedure,
             )
         except Exception as exc:  # any drawing failure: the run goes on

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -61,11 +62,21 @@ MAX_CHARS, MAX_DIM, MAX_REGIONS, MAX_NESTING = 1 << 20, 64, 1000, 32
 MAX_TOKENS = 256
 #: candidate pieces per region operation; each costs an LP (nested complements explode)
 MAX_PIECES = 500
+#: the constraints of one piece (intersections stack them, and test each stack for emptiness)
+MAX_ROWS = 1024
 
-# strings and comments, so that brackets inside them do not count as nesting
-_TOML_TEXT = re.compile(
-    r'"""(?:\\.|[^\\])*?"""|\'\'\'.*?\'\'\'|"(?:\\.|[^"\\\n])*"|\'[^\'\n]*\'|#[^\n]*', re.S
-)
+# what can start a string, a comment or a level of nesting, and where each kind of string or
+# comment ends (matched from just after its opening; an unclosed one runs to the end of its
+# line or of the text). Each is matched once, from a known position, so the scan is linear:
+# a pattern tried at every position rescans an unclosed string's rest from each quote in it
+_SPECIAL = re.compile(r"[#\"'\[\]{}]")
+_ENDS = {
+    '"""': re.compile(r'(?:\\.|[^\\"]|"(?!""))*(?:"""|\Z)', re.S),
+    "'''": re.compile(r"(?:[^']|'(?!''))*(?:'''|\Z)"),
+    '"': re.compile(r'(?:\\.|[^"\\\n])*(?:"|$)', re.M),
+    "'": re.compile(r"[^'\n]*(?:'|$)", re.M),
+    "#": re.compile(r"[^\n]*"),
+}
 
 
 @dataclass(frozen=True)
@@ -117,7 +128,11 @@ class Spec:
 def load_spec(path: str | os.PathLike[str]) -> Spec:
     p = Path(path)
     try:
-        with open(p, "rb") as f:
+        # O_NONBLOCK: opening a FIFO with no writer would wait for one, forever
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as f:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                raise SpecError(f"{p}: not a regular file; give the spec file itself")
             data = f.read(MAX_CHARS + 1)
         if len(data) > MAX_CHARS:
             raise SpecError(f"{p}: a spec file has at most {MAX_CHARS} bytes")
@@ -137,10 +152,18 @@ def loads_spec(text: str, filename: str = "<string>") -> Spec:
 def _nesting(text: str) -> int:
     """How deeply arrays and inline tables nest, found without recursing (``tomllib`` recurses
     once per level, so a deep file would exhaust the stack before it is rejected)."""
-    depth = deepest = 0
-    for c in re.sub(r"[^\[\]{}]", "", _TOML_TEXT.sub("", text)):
-        depth += 1 if c in "[{" else -1
-        deepest = max(deepest, depth)
+    depth = deepest = i = 0
+    while (m := _SPECIAL.search(text, i)) is not None:
+        c, i = m.group(), m.end()
+        if c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth -= 1
+        else:  # a string or a comment: the brackets in it do not nest
+            opening = c * 3 if c != "#" and text.startswith(c * 3, m.start()) else c
+            end = _ENDS[opening].match(text, m.start() + len(opening))
+            i = end.end() if end is not None else len(text)
     return deepest
 
 
@@ -362,6 +385,12 @@ class _Loader:
         out = parts[0]
         for r in parts[1:]:
             out = out.union(r, MAX_PIECES) if kind == "union" else out.intersect(r, MAX_PIECES)
+            if max((p.n_rows for p in out.pieces), default=0) > MAX_ROWS:  # each step costs more
+                raise self.fail(
+                    f"{sub}: a piece of this region has more than {MAX_ROWS} constraints; "
+                    "intersect fewer regions",
+                    where,
+                )
         return out
 
     def fields(

@@ -42,6 +42,7 @@ class Locator:
     def __init__(self, text: str) -> None:
         self.lines = text.splitlines()
         self.text = text
+        self._regions: dict[str, tuple[int, int] | None] = {}
 
     def key(self, key: str) -> tuple[int, int] | None:
         """(line, column), 1-based, of a top-level ``key = …``."""
@@ -56,7 +57,13 @@ class Locator:
 
     def region(self, name: str) -> tuple[int, int] | None:
         """Where region ``name`` is defined: its ``[regions.name]`` header, a ``name = …`` key
-        inside ``[regions]``, or a dotted ``regions.name…`` key."""
+        inside ``[regions]``, or a dotted ``regions.name…`` key (each name's scan once: a
+        region of many parts asks for its place once per part)."""
+        if name not in self._regions:
+            self._regions[name] = self._find_region(name)
+        return self._regions[name]
+
+    def _find_region(self, name: str) -> tuple[int, int] | None:
         q = rf"(?:{re.escape(name)}|\"{re.escape(name)}\"|'{re.escape(name)}')"
         header = re.compile(rf"^\s*\[\s*regions\s*\.\s*({q})\s*[\].]")
         dotted = re.compile(rf"^\s*regions\s*\.\s*({q})\s*[=.]")

@@ -127,3 +127,56 @@ def test_runs_that_expand_past_the_cap_are_refused(
     f.write_text(json.dumps(doc))
     for tool in TOOLS.values():
         _one_verdict(tool(str(f)), 2, "row references in all", capsys.readouterr())
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["-m", "verify.checker", "{fifo}"],
+        ["-m", "refine", "--verify", "{fifo}"],
+        ["-m", "refine", "--verify", str(EXAMPLE), "--spec", "{fifo}"],
+        ["-m", "refine", "run", "{fifo}", "--out", "{out}"],
+    ],
+)
+def test_a_fifo_is_refused_not_waited_on(tmp_path: Path, argv: list[str]) -> None:
+    """Opening a FIFO with no writer blocks until one comes: it is refused unopened."""
+    fifo = tmp_path / "x.toml"
+    os.mkfifo(fifo)
+    args = [a.format(fifo=fifo, out=tmp_path / "run") for a in argv]
+    done = subprocess.run(
+        [sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "not a regular file" in done.stdout + done.stderr
+
+
+def test_brackets_in_strings_and_comments_do_not_nest() -> None:
+    from spectrl.specfile import _nesting
+
+    cases = {
+        "a = [1, [2, {b = 3}]]": 3,
+        'x = "[[[" # [[[[\ny = [1]': 1,
+        "x = '''\n[[[\n'''\ny = [[1]]": 2,
+        'x = """a\\"""[[[""" \nz = [[[1]]]': 3,
+        'x = "unclosed [[[\ny = [1]': 1,
+        "s = 'literal [[['": 0,
+        'x = "' + '\\"' * 1000: 0,  # an unclosed string of escaped quotes: scanned once
+    }
+    for text, depth in cases.items():
+        assert _nesting(text) == depth, text
+
+
+def test_an_intersection_of_too_many_constraints_is_refused() -> None:
+    from spectrl.errors import SpecError
+    from spectrl.specfile import MAX_ROWS, loads_spec
+
+    parts = ", ".join(
+        f"{{ box = {{ lo = [0, {i % 50}], hi = [9, 99] }} }}" for i in range(MAX_ROWS)
+    )
+    text = (
+        'name = "x"\ndim = 2\ninitial = "S"\nformula = "achieve G"\n\n'
+        "[regions.S]\nbox = { lo = [0, 0], hi = [1, 1] }\n\n"
+        f"[regions.G]\nintersection = [{parts}]\n"
+    )
+    with pytest.raises(SpecError, match=f"more than {MAX_ROWS} constraints; intersect fewer"):
+        loads_spec(text, "big.toml")

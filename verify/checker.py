@@ -14,7 +14,9 @@ hostile file can cause. ``python -m verify.checker FILE`` prints one line and ex
 from __future__ import annotations
 
 import json
+import os
 import re
+import stat
 import sys
 from collections import Counter
 from fractions import Fraction
@@ -328,7 +330,11 @@ def _unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 
 def read(path: str) -> Any:
     """The JSON document at ``path``, size capped; duplicate keys refused."""
-    with open(path, "rb") as f:
+    # O_NONBLOCK: opening a FIFO with no writer would wait for one, forever
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise Malformed(f"{path} is not a regular file")
         data = f.read(MAX_BYTES + 1)
     _need(len(data) <= MAX_BYTES, path, f"at most {MAX_BYTES} bytes", f"{len(data)} or more")
     try:
