@@ -11,7 +11,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from envs.edge import FactoryBase
 from envs.errors import EnvError
-from envs.rooms.dynamics import observations
+from envs.rooms.dynamics import is_free, observations
 from envs.rooms.layout import RoomsLayout
 from envs.rooms.sampling import RegionSampler, as_boxes
 from envs.rooms.vec_env import RoomsVecEnv
@@ -65,6 +65,10 @@ class RoomsEdgeEnvFactory(FactoryBase):
     def initial_states(self, rng: np.random.Generator, n: int) -> FloatArray:
         out: FloatArray = np.asarray(self.initial(rng, n), dtype=np.float64).reshape(n, 2)
         return out
+
+    def startable(self, states: FloatArray) -> NDArray[np.bool_]:
+        """Which states a run can start at: those in the free space, not in a wall."""
+        return is_free(self.layout, states)
 
     def make(
         self,

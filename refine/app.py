@@ -12,7 +12,6 @@ through :mod:`logging` (:mod:`refine.logs`); nothing is printed.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -21,7 +20,7 @@ from typing import Any
 
 from envs.edge import EdgeEnvFactory
 from refine.book import LabelledLearner, RunBook
-from refine.config import DEFAULT_SCENARIO, RESUMABLE, RunConfig, default_out
+from refine.config import DEFAULT_SCENARIO, RunConfig, default_out
 from refine.horizons import chain_horizons
 from refine.learn import EdgePolicy, LearnResult
 from refine.learn.plan import chain_switches
@@ -30,7 +29,7 @@ from refine.logs import run_log
 from refine.loop import AcceptedStep, Attempt, RefinementRun, RunHooks
 from refine.parallel import Executor, SerialExecutor, get_executor
 from refine.plots import plot_refinement, plot_success
-from refine.run import Checkpoint, RunDir, RunDirError, read_options
+from refine.run import Checkpoint, RunDir, RunDirError, flag, resumed_options
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
 from spectrl.specfile import Spec, load_spec
@@ -186,7 +185,7 @@ def run_target(
     in :data:`~refine.config.RESUMABLE` options (anything else raises :class:`RunDirError`)."""
     changed: dict[str, tuple[Any, Any]] = {}
     if resume:
-        target, config, path, changed = _resumed(target, config, out)
+        target, config, path, changed = resumed_options(target, config, out)
         tgt = resolve(target, config.layout_seed)
         run = RunDir.open(path)
     else:
@@ -230,8 +229,14 @@ def _run_in(
     with run_log(run.path / "refinement.log"):
         try:
             for k, (old, new) in changed.items():
-                LOG.info("resuming with --%s %s (the run started with %s)", _flag(k), new, old)
+                LOG.info("resuming with --%s %s (the run started with %s)", flag(k), new, old)
             return _execute(ctx, config, resume)
+        except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (refine.cli's Terminated)
+            how = "SIGTERM" if type(exc).__name__ == "Terminated" else "Ctrl-C"
+            LOG.warning(
+                "interrupted (%s); resume with: refine run --out %s --resume", how, run.path
+            )
+            raise
         finally:
             ctx.book.close()
 
@@ -364,42 +369,6 @@ def _reevaluate(ctx: _Run, ckpt: Checkpoint) -> LearnResult:
             last["product"],
         )
     return result
-
-
-def _resumed(
-    target: str | None, config: RunConfig | None, out: str | Path | None
-) -> tuple[str, RunConfig, Path, dict[str, tuple[Any, Any]]]:
-    """The target, options and directory of the run to resume, and the options ``config``
-    changes (only :data:`RESUMABLE` ones; any other change is refused)."""
-    seed = config.seed if config is not None else 0
-    path = Path(out) if out is not None else default_out(target or DEFAULT_SCENARIO, seed)
-    saved_target, saved = read_options(path)
-    if target is not None and target != saved_target:
-        raise RunDirError(
-            f"{path} is a run of {saved_target!r}, not {target!r}; resume it without naming "
-            "a target, or start a new run with another --out"
-        )
-    if config is None:
-        return saved_target, saved, path, {}
-    changed = {
-        f.name: (getattr(saved, f.name), getattr(config, f.name))
-        for f in dataclasses.fields(RunConfig)
-        if getattr(saved, f.name) != getattr(config, f.name)
-    }
-    refused = [k for k in changed if k not in RESUMABLE]
-    if refused:
-        was = ", ".join(f"--{_flag(k)} {changed[k][0]}" for k in refused)
-        new = ", ".join(f"--{_flag(k)} {changed[k][1]}" for k in refused)
-        raise RunDirError(
-            f"{path} was started with {was}; a resumed run keeps its options, so {new} is "
-            "refused (leave it out, or start a new run with another --out; "
-            f"{', '.join('--' + _flag(k) for k in RESUMABLE)} may change on resume)"
-        )
-    return saved_target, config, path, changed
-
-
-def _flag(name: str) -> str:
-    return name.replace("_", "-")
 
 
 def _measured(entry: dict[str, Any]) -> str:

@@ -26,7 +26,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from refine.config import DEFAULT_SCENARIO
+from refine.config import DEFAULT_SCENARIO, RESUMABLE
 
 
 def _prog() -> str:
@@ -123,7 +123,9 @@ def _run_options(run: argparse.ArgumentParser) -> None:
         "--resume",
         action="store_true",
         help="continue the run in --out from its last checkpoint, with the options it was "
-        "started with (changing any but --max-refinements and --threads is refused)",
+        "started with (changing any but "
+        + ", ".join("--" + k.replace("_", "-") for k in RESUMABLE)
+        + " is refused)",
     )
     out.add_argument(
         "--no-progress",

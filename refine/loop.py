@@ -31,6 +31,7 @@ from refine.learn import LearnResult, edge_seed
 from refine.learn.measure import measured
 from refine.learn.plan import candidate_switch, chain_switches
 from refine.parallel import Executor, JobFailed, SerialExecutor
+from refine.probe import probed_past_refine
 from refine.procedures import Candidate, CannotRefine, Outcome, Params, candidates
 from refine.protocols import LearnerLike
 from refine.routing import explore_refine
@@ -242,6 +243,8 @@ class RefinementRun:
             # an edge the procedures leave short of p: a multi-room edge at 0.6 is one that
             # waypoints in sight of each other can carry further than any one cut of its target
             found = self._explore(e, route)
+            if found is None and best is None and self.result.rollouts[e].successes == 0:
+                found = self._probe(e)  # its runs start where β(v) cannot be reached from
             if found is not None and (best is None or found.p_after > best.p_after):
                 best = found
         if best is not None and best.p_after >= self.config.threshold:
@@ -266,9 +269,16 @@ class RefinementRun:
         trial = (
             self._settle(route) if route is not None else next(self._trials([self._route(e)]), None)
         )
-        if trial is None or trial.p_after <= trial.attempt.p_before:
-            return None
-        return trial
+        return trial if trial is not None and trial.p_after > trial.attempt.p_before else None
+
+    def _probe(self, e: EdgeKey) -> Trial | None:
+        """PastRefine on the starts exploration reached β(v) from (:mod:`refine.probe`)."""
+        c, seed = self.config, edge_seed(self.config.seed, e, f"probe{len(self.chain.steps)}")
+        assert c.explore is not None
+        ro = self.result.rollouts[e]
+        out = probed_past_refine(self.graph, e, ro, self.factory, c.explore, seed, c.params)
+        trial = next(self._trials([no_op(self.graph, out)]), None)
+        return trial if trial is not None and trial.p_after > trial.attempt.p_before else None
 
     def _route(self, e: EdgeKey) -> Outcome:
         assert self.config.explore is not None

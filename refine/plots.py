@@ -307,7 +307,7 @@ def plot_success(
     """End-to-end success (measured) and the product of the edge estimates after each stage,
     with 95% intervals, against the accepted step (0: the coarse specification); the threshold
     ``p`` as a dashed line."""
-    fig = Figure(figsize=(6.4, 4.2))
+    fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = fig.subplots()
     x = np.arange(len(history))
     for key, label, colour in (
@@ -329,9 +329,10 @@ def plot_success(
     ax.set_xlabel("accepted refinement step (0: the coarse specification)", fontsize=FONT)
     ax.set_ylabel("success probability", fontsize=FONT)
     ax.set_title(f"{target}: success after each verified refinement".strip(": "), fontsize=FONT + 1)
-    ax.legend(loc="lower right", fontsize=FONT - 1)
     ax.grid(alpha=0.3)
-    _save(fig, path)
+    # below the axes: inside, it covered the points of a run whose success stays low
+    fig.legend(loc="outside lower center", ncol=2, fontsize=FONT - 1, frameon=False)
+    _save(fig, path, tight=False)
 
 
 def _save(fig: Figure, path: str | os.PathLike[str], tight: bool = True) -> None:

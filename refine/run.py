@@ -23,6 +23,7 @@ directories) and refuses a directory whose files disagree.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import os
@@ -32,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from refine.config import RunConfig
+from refine.config import DEFAULT_SCENARIO, RESUMABLE, RunConfig, default_out
 from refine.learn import EdgePolicy, LearnError, load_policies, save_policies
 from refine.learn.policy import policy_file
 from spectrl.atomic import atomic_write_text
@@ -372,3 +373,40 @@ def _remove(p: Path) -> None:
         p.unlink()
     elif p.is_dir():
         shutil.rmtree(p)
+
+
+def resumed_options(
+    target: str | None, config: RunConfig | None, out: str | Path | None
+) -> tuple[str, RunConfig, Path, dict[str, tuple[Any, Any]]]:
+    """The target, options and directory of the run to resume, and the options ``config``
+    changes (only :data:`RESUMABLE` ones; any other change is refused)."""
+    seed = config.seed if config is not None else 0
+    path = Path(out) if out is not None else default_out(target or DEFAULT_SCENARIO, seed)
+    saved_target, saved = read_options(path)
+    if target is not None and target != saved_target:
+        raise RunDirError(
+            f"{path} is a run of {saved_target!r}, not {target!r}; resume it without naming "
+            "a target, or start a new run with another --out"
+        )
+    if config is None:
+        return saved_target, saved, path, {}
+    changed = {
+        f.name: (getattr(saved, f.name), getattr(config, f.name))
+        for f in dataclasses.fields(RunConfig)
+        if getattr(saved, f.name) != getattr(config, f.name)
+    }
+    refused = [k for k in changed if k not in RESUMABLE]
+    if refused:
+        was = ", ".join(f"--{flag(k)} {changed[k][0]}" for k in refused)
+        new = ", ".join(f"--{flag(k)} {changed[k][1]}" for k in refused)
+        raise RunDirError(
+            f"{path} was started with {was}; a resumed run keeps its options, so {new} is "
+            "refused (leave it out, or start a new run with another --out; "
+            f"{', '.join('--' + flag(k) for k in RESUMABLE)} may change on resume)"
+        )
+    return saved_target, config, path, changed
+
+
+def flag(name: str) -> str:
+    """A RunConfig field's command-line flag."""
+    return name.replace("_", "-")

@@ -116,3 +116,32 @@ def test_branches_give_one_verified_chain_per_group_of_start_states() -> None:
     # one chain only (the default) where branching is off
     one = explore_refine(g, ("S", "T"), [s[None] for s in starts], f, SMALL, seed=0)
     assert isinstance(one, Candidate) and candidate_switch(one) == []
+
+
+def test_a_pool_in_a_trap_is_cut_off_by_pastrefine_on_explored_starts() -> None:
+    """past9 with every run of MID -> GOAL starting in the trap room (1, 1): no run succeeds
+    and no route leaves it, so PastRefine keeps the side of MID where exploration from states
+    drawn in MID reached GOAL; the step is verified like any PastRefine."""
+    from refine.learn.rollouts import EdgeRollouts
+    from refine.probe import probed_past_refine
+    from refine.procedures import Params
+
+    g, f = spec_for("past9").compile(), edge_env_factory("past9")
+    e = ("MID", "GOAL")
+    rng = np.random.default_rng(0)
+    trap = np.column_stack([rng.uniform(11, 17, 32), rng.uniform(11, 17, 32)])
+    none = np.full(32, -1)
+    ro = EdgeRollouts(
+        e, tuple(s[None] for s in trap), np.zeros(32, bool), ~none.astype(bool), none, none, 100
+    )
+    route_first = explore_refine(g, e, list(ro.trajectories), f, SMALL, seed=0)
+    assert isinstance(route_first, CannotRefine), "no route out of the trap"
+    out = probed_past_refine(g, e, ro, f, SMALL, 0, Params())
+    assert isinstance(out, Candidate) and out.procedure == "past_refine", out
+    kept = out.graph.vertices["MID*"]
+    assert not kept.contains(trap).any() and kept.contains(np.array([[4.0, 14.0]]))[0]
+    assert out.details["evidence"] == "explored" and "no run of MID -> GOAL" in out.description
+    assert verify_step(g, out.graph, out.witness).ok
+    assert isinstance(
+        probed_past_refine(g, ("START", "MID"), ro, f, SMALL, 0, Params()), CannotRefine
+    ), "the source's starts are the environment's"

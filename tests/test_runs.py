@@ -228,6 +228,7 @@ def test_sigterm_stops_with_the_resume_command(tmp_path: Path) -> None:
     assert f"interrupted (SIGTERM); {out} holds the run" in err
     assert f"run --out {out} --resume" in err
     assert RunDir.open(out).checkpoint() is not None  # resumable
+    assert "interrupted (SIGTERM); resume with" in (out / "refinement.log").read_text()
     _no_carriage_returns(tmp_path / "out.txt", tmp_path / "err.txt")
     log = (tmp_path / "out.txt").read_text()
     assert log.startswith("AutoSpec on reach9") and "learning the coarse specification" in log
@@ -467,3 +468,26 @@ def test_a_checkpoint_keeps_the_retry_rounds_its_loop_began() -> None:
     for bad in (-1, 1.5, True, "1"):
         with pytest.raises(RunDirError, match="field 'retried'"):
             RunBook.retried({"retried": bad})
+
+
+def test_a_run_stopped_just_after_a_step_checkpoint_keeps_its_picture(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The step's picture is drawn before its checkpoint: a run stopped between the two redoes
+    the step on resume, and one stopped after the checkpoint has the picture already (it
+    drew it after, and never again: resumed steps are not redrawn)."""
+    import refine.app as app
+
+    real = app._Run.commit
+
+    def commit_then_stop(self: Any, kind: str, *args: Any, **kw: Any) -> Any:
+        where = real(self, kind, *args, **kw)
+        if kind == "refine" and args[0].steps:  # the checkpoint of an accepted step
+            raise KeyboardInterrupt
+        return where
+
+    monkeypatch.setattr(app._Run, "commit", commit_then_stop)
+    out = tmp_path / "stopped"
+    assert main([*ARGS, "--out", str(out), "--quiet", "--no-progress"]) == 130
+    assert RunDir.open(out).checkpoint() is not None
+    assert (out / "regions_step1.png").exists()

@@ -18,6 +18,7 @@ import numpy as np
 
 from envs.edge import EdgeEnvFactory, Prefix, PrefixEdge, replays
 from envs.types import FloatArray
+from refine.learn.ahead import train_ahead
 from refine.learn.callbacks import (
     CallbackList,
     Progress,
@@ -41,9 +42,8 @@ from refine.learn.trainer import (
     best_of_restarts,
     edge_tensorboard,
     finish,
-    train_edge_job,
 )
-from refine.parallel.base import Executor, Job, JobFailed, Shared
+from refine.parallel.base import Executor
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey
 
@@ -250,37 +250,11 @@ class Session:
     def train_ahead(
         self, edges: list[EdgeKey], then: Callable[[], list[EdgeKey]] | None = None
     ) -> None:
-        """With an executor, train ``edges`` (independent: they start from their sources' pools)
-        as jobs at once; :meth:`final_eval` books each as if it had been trained just before
-        (without one, nothing: each edge is trained by :meth:`train` in its turn). As each job
-        ends, ``then()`` names the edges its outcome made ready (a chain's next hop): they are
-        trained too, on the first worker free, so chains do not wait for each other."""
-        if self.executor is None or len(edges) < 2:
-            return
-        factory, log_dir = Shared(self.factory), self.config.log_dir
-        order, failed = list(edges), []
-
-        def job(e: EdgeKey) -> Job[TrainedEdge]:
-            return Job(f"{e[0]}->{e[1]}", train_edge_job, (self.job(e), factory, log_dir))
-
-        jobs = [job(e) for e in order]
-
-        def ended(i: int, done: TrainedEdge | JobFailed) -> list[Job[TrainedEdge]]:
-            if isinstance(done, JobFailed):
-                failed.append(f"training edge {order[i][0]} -> {order[i][1]} failed: {done}")
-                return []
-            self.done[order[i]] = done
-            self.policies[order[i]] = done.policy
-            self._remember(jobs[i].args[0], done)  # as a trainer's here: later calls reuse it
-            new = [] if then is None or failed else [e for e in then() if e not in order]
-            order.extend(new)
-            added = [job(e) for e in new]
-            jobs.extend(added)
-            return added
-
-        self.executor.map(list(jobs), on_done=ended)
-        if failed:
-            raise LearnError(failed[0])
+        """With an executor, train ``edges`` as jobs at once, and the edges ``then()`` names as
+        each ends (:func:`refine.learn.ahead.train_ahead`); without one, nothing: each edge
+        is trained by :meth:`train` in its turn."""
+        if self.executor is not None and len(edges) >= 2:
+            train_ahead(self, self.executor, edges, then)
 
     def _count(self, edge: EdgeKey, tr: EdgeTrainer, done: int) -> None:
         self.timesteps[edge] = tr.timesteps
@@ -298,7 +272,7 @@ class Session:
         elif edge in self.trainers:
             tr = self.trainers.pop(edge)
             done = finish(tr)
-            self._remember(tr.job, done)
+            self.remember(tr.job, done)
         else:
             done = self._evaluate_reused(edge)
         self.record(edge, done)
@@ -320,10 +294,10 @@ class Session:
         else:
             ro = evaluate(job, self.factory, pol, self.config.n_eval)
         done = TrainedEdge(pol, ro, 0, time.perf_counter() - t0, rollout_steps(ro), [], 0)
-        self._remember(job, done)
+        self.remember(job, done)
         return done
 
-    def _remember(self, job: EdgeJob, done: TrainedEdge) -> None:
+    def remember(self, job: EdgeJob, done: TrainedEdge) -> None:
         # the latest only (the result holds the same rollouts); a replayed prefix's policies
         # are part of the starts, which the key does not hold
         if job.prefix is None:
