@@ -74,6 +74,7 @@ NONNEGATIVE = (
     "confirm",
     "unstick",
     "workers",
+    "seed",
 )
 SHAPINGS = ("center", "region")
 
@@ -138,8 +139,12 @@ class RunConfig:
             if getattr(self, key) < 1:
                 raise _error(f"{key} must be >= 1, got {getattr(self, key)}")
         for key in NONNEGATIVE:
-            if getattr(self, key) < 0:
+            if not getattr(self, key) >= 0:  # also NaN
                 raise _error(f"{key} must be >= 0, got {getattr(self, key)}")
+        if self.layout < -1:
+            raise _error(f"layout must be >= 0 (or -1: the seed's), got {self.layout}")
+        if not 0.0 <= self.margin < 1e6:  # the hull's growth is rounded to short rationals
+            raise _error(f"margin must be a number from 0 to 1e6, got {self.margin}")
         if self.backend not in BACKENDS:
             raise _error(f"unknown back end {self.backend!r}; known: {list(BACKENDS)}")
         if self.address and self.backend != "ray":

@@ -152,3 +152,24 @@ def test_bad_targets_get_clear_errors(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["run", str(spec), "--out", str(tmp_path / "y")]) == 2
     err = capsys.readouterr().err
     assert "bad.toml" in err
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["reach99"], "unknown scenario or env id 'reach99'; did you mean 'reach9'?"),
+        (["Reach9"], "did you mean 'reach9'?"),
+        (["random100", "--seed", "-3"], "seed must be >= 0, got -3"),
+        (["reach9", "--margin", "inf"], "margin must be a number from 0 to 1e6, got inf"),
+        (["reach9", "--margin", "nan"], "margin must be a number from 0 to 1e6, got nan"),
+        (["reach9", "--hop-horizon", "nan"], "hop_horizon must be >= 0, got nan"),
+        (["reach9", "--layout", "-2"], "layout must be >= 0 (or -1: the seed's), got -2"),
+    ],
+)
+def test_bad_options_and_typos_are_one_line_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
+) -> None:
+    assert main(["run", *args, "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err, err
+    assert not (tmp_path / "x").exists(), "nothing is made before the options are checked"

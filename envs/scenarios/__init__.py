@@ -8,6 +8,7 @@ regions and formulas come from the spec files in ``envs/specs/``; :func:`spec_fo
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -74,7 +75,12 @@ def spec_for(name: str, key: str | None = None, *, seed: int | None = None) -> S
         return packaged_spec(PANDA_SPEC_FILE)
     if scenario not in SCENARIOS:
         known = [*scenario_names(), "panda_wall", *ROOMS_IDS, PANDA_ID]
-        raise LayoutError(f"unknown scenario or env id {name!r}; known: {known}")
+        lower = {k.lower(): k for k in known}
+        close = difflib.get_close_matches(name, known, n=3) or [
+            lower[k] for k in difflib.get_close_matches(name.lower(), list(lower), n=3)
+        ]
+        hint = f"did you mean {' or '.join(map(repr, close))}? " if close else ""
+        raise LayoutError(f"unknown scenario or env id {name!r}; {hint}known: {known}")
     extra = {"seed": 0 if seed is None else seed} if scenario == "random100" else {}
     return get_scenario(scenario, **extra).load_spec(key)
 
