@@ -10,6 +10,7 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -180,3 +181,28 @@ def test_an_intersection_of_too_many_constraints_is_refused() -> None:
     )
     with pytest.raises(SpecError, match=f"more than {MAX_ROWS} constraints; intersect fewer"):
         loads_spec(text, "big.toml")
+
+
+def test_proofs_that_would_cost_minutes_to_check_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Each row of this proof is a cheap ``map`` that is not the row itself, so each costs a
+    Farkas check in 64 coordinates: 40,000 of them are over the cap on what checking can cost
+    (a file of 15 MB such rows took about ten minutes)."""
+    d, n = 64, 40_000
+    row = [f"{2147483629 - i}/{2147483587 - i}" for i in range(d)] + ["<=", "1"]
+
+    def graph(v: Any) -> dict[str, Any]:
+        return {"format": "autospec.graph", "version": 1, "dim": d, "source": "A",
+                "finals": ["A"], "vertices": {"A": v}, "edges": []}  # fmt: skip
+
+    proof = [{"cover": 0, "rows": [{"map": 0}] * n}]
+    doc = {"format": "autospec.certified-refinement", "version": 2, "dim": d, "rows": [row] * 2,
+           "graphs": [graph([[[1, 2]] * n]), graph([[[0, 1]]])],
+           "steps": [{"witness": {"A": "A"},
+                      "certificates": [{"vertex": "A", "onto": "A", "proof": proof}]}]}  # fmt: skip
+    path = tmp_path / "costly.json"
+    path.write_text(json.dumps(doc))
+    for tool in TOOLS.values():
+        rc = tool(str(path))
+        _one_verdict(rc, 2, "expected at most 2000000 multiplier coordinates", capsys.readouterr())

@@ -25,6 +25,9 @@ from typing import Any
 FORMAT, VERSION, GRAPH_FORMAT = "autospec.certified-refinement", 2, "autospec.graph"
 MAX_BYTES, MAX_DIM, MAX_ROWS, MAX_REFS = 16 << 20, 64, 200_000, 2_000_000
 MAX_VERTICES, MAX_EDGES, MAX_OBLIGATIONS, MAX_NAME, MAX_SPEC = 2000, 20_000, 100_000, 200, 1 << 20
+#: multipliers times coordinates in all proofs: what checking them can cost (a random100 run's
+#: export has about 20,000; a file of cheap rows that each cost a Farkas check took minutes)
+MAX_WORK = 2_000_000
 SHORT = 2**31  # region rows are short rationals (spectrl.regions.rational); multipliers may be long
 NUMBER = re.compile(r"-?(?:0|[1-9][0-9]{0,199})(?:/[1-9][0-9]{0,199})?")  # at most 200 digits
 NO_SPEC = "NOT tied to a specification (no spec recorded; pass --spec FILE to refine --verify)"
@@ -113,7 +116,7 @@ class Chain:
         self.dim = _int(top["dim"], "dim", MAX_DIM + 1, 1)
         rows = _list(top["rows"], "rows", MAX_ROWS)
         self.rows = [self._row(r, f"rows[{i}]") for i, r in enumerate(rows)]
-        self.refs = 0
+        self.refs = self.work = 0
         graphs = _list(top["graphs"], "graphs", MAX_ROWS, 1)
         self.graphs = [self._graph(g, f"graphs[{i}]") for i, g in enumerate(graphs)]
         steps = _list(top["steps"], "steps", len(graphs) - 1, len(graphs) - 1)
@@ -196,6 +199,8 @@ class Chain:
         for r, e in enumerate(_list(p["rows"], f"{where}.rows", MAX_ROWS)):
             w = f"{where}.rows[{r}]"
             if isinstance(e, dict) and "map" in e:  # a unit multiplier vector
+                self.work += self.dim  # the Farkas check it needs if it is not the row itself
+                _need(self.work <= MAX_WORK, w, f"at most {MAX_WORK} multiplier coordinates", e)
                 rows.append({_int(_obj(e, w, {"map"})["map"], w, MAX_ROWS): Fraction(1)})
             else:
                 rows.append(self._lam(_obj(e, w, {"lambda"})["lambda"], f"{w}.lambda"))
@@ -203,6 +208,8 @@ class Chain:
 
     def _lam(self, doc: Any, where: str) -> dict[int, Fraction]:
         # Carathéodory: dim + 1 multipliers always suffice, and the cap bounds the arithmetic
+        self.work += len(doc) * self.dim if isinstance(doc, list) else 0
+        _need(self.work <= MAX_WORK, where, f"at most {MAX_WORK} multiplier coordinates", doc)
         lam = {}
         for e in _list(doc, where, self.dim + 1, 1):
             lam[_int(_list(e, where, 2, 2)[0], where, MAX_ROWS)] = number(e[1], where)
