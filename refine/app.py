@@ -32,6 +32,7 @@ from refine.plots import plot_refinement, plot_success
 from refine.run import Checkpoint, RunDir, RunDirError, flag, resumed_options
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
+from spectrl.regions import Region
 from spectrl.specfile import Spec, load_spec
 from verify import checker
 from verify.export import CertifiedChain
@@ -94,7 +95,22 @@ def resolve(target: str, seed: int = 0) -> Target:
             f"{path}: env {env!r} does not fit this spec ({e}); a spec on a shipped "
             "scenario's env keeps that scenario's dim and coords"
         ) from None
+    if from_file and (world := getattr(shipped, "bounds", None)) is not None:
+        _inside_world(spec, Region.box(*world), f"{path}: env {env!r}")
     return Target(name, spec, spec.compile(), shipped)
+
+
+def _inside_world(spec: Spec, world: Region, where: str) -> None:
+    """Every region of a spec file on a shipped env must meet its world (a target outside it
+    failed only once training began, with no region named)."""
+    for name, region in spec.regions.items():
+        if region.intersect(world).is_empty():
+            lo, hi = world.bounding_box()
+            box = ", ".join(f"{a:g}..{b:g}" for a, b in zip(lo, hi, strict=True))
+            raise AutoSpecError(
+                f"{where}: regions.{name}: region {name!r} lies outside the world [{box}]; "
+                "move it inside"
+            )
 
 
 @dataclass

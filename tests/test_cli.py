@@ -173,3 +173,18 @@ def test_bad_options_and_typos_are_one_line_errors(
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err, err
     assert not (tmp_path / "x").exists(), "nothing is made before the options are checked"
+
+
+def test_a_region_outside_a_shipped_world_is_refused_before_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = tmp_path / "far.toml"
+    spec.write_text(
+        'name = "far"\nenv = "autospec/ReachRefine9-v0"\ndim = 2\ninitial = "START"\n'
+        'formula = "achieve GOAL"\n\n[regions.START]\nbox = { lo = [13, 13], hi = [15, 15] }\n\n'
+        "[regions.GOAL]\nbox = { lo = [1000, 1000], hi = [1001, 1001] }\n"
+    )
+    assert main(["run", str(spec), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "regions.GOAL: region 'GOAL' lies outside the world [" in err, err
+    assert not (tmp_path / "x").exists()
