@@ -4,10 +4,10 @@ DiRL with the switch that sends each run along its group's chain; against the si
 from the same exploration, learned with the same options.
 
 Run: ``python benchmarks/branch_chain.py [--seed S] [--edge M2,M3] [--room "7,1;8,1;7,2;8,2"]
-[--branches 4] [--timesteps 80000] [--single] [--quick]``, or on another target's own edge, e.g.
-``--target random100 --layout 0 --edge START_1,M2`` (its starts drawn from the spec's
-initial region). Results: ``benchmarks/results/branch_chain.json`` (one row
-per run, with the load average: the machine is shared).
+[--branches 4] [--timesteps 80000] [--single] [--workers 2] [--quick]``, or on another
+target's own edge, e.g. ``--target random100 --layout 0 --edge START_1,M2`` (its starts drawn
+from the spec's initial region). Results: ``benchmarks/results/branch_chain.json`` (one row per
+run, with the load average: the machine is shared).
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ def run(
     single: bool,
     target: str = "hundred",
     layout: int = 0,
+    workers: int = 0,
 ) -> dict[str, Any]:
     from refine.explore import ExploreConfig, explore, waypoint_boxes
     from refine.learn.plan import candidate_switch
@@ -81,6 +82,14 @@ def run(
         "place_seconds": round(place_s, 1),
     }
     out["branched"] = learn_chain(cand, edge, src, f, conf, candidate_switch(cand))
+    if workers > 1:  # the same chains with their hops streamed onto worker processes
+        from refine.parallel import ProcessExecutor
+
+        with ProcessExecutor(workers) as ex:
+            par = learn_chain(cand, edge, src, f, conf, candidate_switch(cand), ex)
+        out[f"branched_{workers}_workers"] = par
+        keys = ("hops", "hop_timesteps", "product", "end_to_end", "timesteps")
+        out["same_as_serial"] = all(par[k] == out["branched"][k] for k in keys)
     if single:
         entry = (np.asarray(details["entry"]), route.archive.size * cfg.width)
         one = route_refine_boxes(g, edge, boxes, details, entry)
@@ -116,6 +125,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--branches", type=int, default=4)
     ap.add_argument("--timesteps", type=int, default=80_000)
     ap.add_argument("--single", action="store_true", help="also learn the single chain")
+    ap.add_argument("--workers", type=int, default=0, help="also learn it on N worker processes")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/branch_chain.json"))
     ap.add_argument("--quick", action="store_true", help="test-sized: dirl9, 2048 per hop")
     a = ap.parse_args(argv)
@@ -127,7 +137,15 @@ def main(argv: list[str] | None = None) -> None:
     edge = tuple(a.edge.split(","))
     rooms = [(int(r.split(",")[0]), int(r.split(",")[1])) for r in a.room.split(";")]
     row = run(
-        (edge[0], edge[1]), rooms, a.seed, a.timesteps, a.branches, a.single, a.target, a.layout
+        (edge[0], edge[1]),
+        rooms,
+        a.seed,
+        a.timesteps,
+        a.branches,
+        a.single,
+        a.target,
+        a.layout,
+        a.workers,
     )
     path = Path(a.out)
     doc = json.loads(path.read_text()) if path.exists() else {"rows": []}

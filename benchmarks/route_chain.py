@@ -139,16 +139,22 @@ def chain_config(timesteps: int, seed: int) -> Any:
 
 
 def learn_chain(
-    cand: Any, edge: tuple[str, str], src: Any, f: Any, conf: Any, switches: Any = ()
+    cand: Any,
+    edge: tuple[str, str],
+    src: Any,
+    f: Any,
+    conf: Any,
+    switches: Any = (),
+    executor: Any = None,
 ) -> dict[str, Any]:
     """A candidate's new edges learned alone by DiRL (from ``edge``'s source, region
-    ``src``): per hop its estimate, the shares of any switch, product, end to end, timesteps
-    and seconds."""
+    ``src``; ``executor``: parallel chains train on its workers): per hop its estimate, the
+    shares of any switch, product, end to end, timesteps and seconds."""
     from refine.learn import get_learner
 
     sub = chain_graph(cand.graph, list(cand.route), edge, src)
     t0 = time.perf_counter()
-    res = get_learner("dirl", conf).learn(sub, f, switches=switches)
+    res = get_learner("dirl", conf).learn(sub, f, switches=switches, executor=executor)
     est = res.estimates
     return {
         "description": cand.description,

@@ -53,8 +53,9 @@ def test_branch_chain_quick(tmp_path: Path) -> None:
     import branch_chain
 
     out = tmp_path / "branch.json"
-    branch_chain.main(["--quick", "--single", "--out", str(out)])
+    branch_chain.main(["--quick", "--single", "--workers", "2", "--out", str(out)])
     (row,) = json.loads(out.read_text())["rows"]
+    assert row["same_as_serial"], "streamed onto workers, the chains learn what they learn here"
     assert row["target"] == "quick" and row["edge"] == ["S", "T"] and len(row["groups"]) == 2
     ((key, shares),) = row["branched"]["shares"].items()
     assert key.startswith("S>") and len(shares) == 2
