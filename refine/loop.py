@@ -243,7 +243,7 @@ class RefinementRun:
             # an edge the procedures leave short of p: a multi-room edge at 0.6 is one that
             # waypoints in sight of each other can carry further than any one cut of its target
             found = self._explore(e, route)
-            if found is None and best is None and self.result.rollouts[e].successes == 0:
+            if found is None and best is None and not any(self.result.rollouts[e].success):
                 found = self._probe(e)  # its runs start where β(v) cannot be reached from
             if found is not None and (best is None or found.p_after > best.p_after):
                 best = found

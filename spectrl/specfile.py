@@ -33,7 +33,6 @@ done: the text, the dimension, the nesting, the formula and each region operatio
 from __future__ import annotations
 
 import os
-import re
 import stat
 import tomllib
 from collections.abc import Mapping
@@ -51,7 +50,7 @@ from spectrl.graph import AbstractGraph
 from spectrl.parser import FormulaSyntaxError, parse_formula, tokenize
 from spectrl.regions import Polytope, Region
 from spectrl.regions.rational import exact, show_number
-from spectrl.tomltext import BadNumber, Locator, key_text, parse_float, value_text
+from spectrl.tomltext import BadNumber, Locator, key_text, nesting, parse_float, value_text
 
 TOP_KEYS = ("name", "env", "dim", "coords", "initial", "formula", "description", "regions")
 KINDS = ("box", "polytope", "union", "intersection", "difference", "complement")
@@ -64,19 +63,6 @@ MAX_TOKENS = 256
 MAX_PIECES = 500
 #: the constraints of one piece (intersections stack them, and test each stack for emptiness)
 MAX_ROWS = 1024
-
-# what can start a string, a comment or a level of nesting, and where each kind of string or
-# comment ends (matched from just after its opening; an unclosed one runs to the end of its
-# line or of the text). Each is matched once, from a known position, so the scan is linear:
-# a pattern tried at every position rescans an unclosed string's rest from each quote in it
-_SPECIAL = re.compile(r"[#\"'\[\]{}]")
-_ENDS = {
-    '"""': re.compile(r'(?:\\.|[^\\"]|"(?!""))*(?:"""|\Z)', re.S),
-    "'''": re.compile(r"(?:[^']|'(?!''))*(?:'''|\Z)"),
-    '"': re.compile(r'(?:\\.|[^"\\\n])*(?:"|$)', re.M),
-    "'": re.compile(r"[^'\n]*(?:'|$)", re.M),
-    "#": re.compile(r"[^\n]*"),
-}
 
 
 @dataclass(frozen=True)
@@ -149,24 +135,6 @@ def loads_spec(text: str, filename: str = "<string>") -> Spec:
 
 
 # ----------------------------------------------------------------------------- loading
-def _nesting(text: str) -> int:
-    """How deeply arrays and inline tables nest, found without recursing (``tomllib`` recurses
-    once per level, so a deep file would exhaust the stack before it is rejected)."""
-    depth = deepest = i = 0
-    while (m := _SPECIAL.search(text, i)) is not None:
-        c, i = m.group(), m.end()
-        if c in "[{":
-            depth += 1
-            deepest = max(deepest, depth)
-        elif c in "]}":
-            depth -= 1
-        else:  # a string or a comment: the brackets in it do not nest
-            opening = c * 3 if c != "#" and text.startswith(c * 3, m.start()) else c
-            end = _ENDS[opening].match(text, m.start() + len(opening))
-            i = end.end() if end is not None else len(text)
-    return deepest
-
-
 class _Loader:
     def __init__(self, text: str, filename: str) -> None:
         self.text = text
@@ -247,7 +215,7 @@ class _Loader:
         """The parsed file, its size and nesting checked before tomllib sees it."""
         if len(self.text) > MAX_CHARS:
             raise self.fail(f"a spec file has at most {MAX_CHARS} characters")
-        if _nesting(self.text) > MAX_NESTING:
+        if nesting(self.text) > MAX_NESTING:
             raise self.fail(f"arrays and tables nest more than {MAX_NESTING} deep")
         try:
             return tomllib.loads(self.text, parse_float=parse_float)

@@ -159,3 +159,35 @@ def value_text(v: Any) -> str:
 
 def key_text(k: str) -> str:
     return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k, ensure_ascii=False)
+
+
+# what can start a string, a comment or a level of nesting, and where each kind of string or
+# comment ends (matched from just after its opening; an unclosed one runs to the end of its
+# line or of the text). Each is matched once, from a known position, so the scan is linear:
+# a pattern tried at every position rescans an unclosed string's rest from each quote in it
+_SPECIAL = re.compile(r"[#\"'\[\]{}]")
+_ENDS = {
+    '"""': re.compile(r'(?:\\.|[^\\"]|"(?!""))*(?:"""|\Z)', re.S),
+    "'''": re.compile(r"(?:[^']|'(?!''))*(?:'''|\Z)"),
+    '"': re.compile(r'(?:\\.|[^"\\\n])*(?:"|$)', re.M),
+    "'": re.compile(r"[^'\n]*(?:'|$)", re.M),
+    "#": re.compile(r"[^\n]*"),
+}
+
+
+def nesting(text: str) -> int:
+    """How deeply arrays and inline tables nest, found without recursing (``tomllib`` recurses
+    once per level, so a deep file would exhaust the stack before it is rejected)."""
+    depth = deepest = i = 0
+    while (m := _SPECIAL.search(text, i)) is not None:
+        c, i = m.group(), m.end()
+        if c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth -= 1
+        else:  # a string or a comment: the brackets in it do not nest
+            opening = c * 3 if c != "#" and text.startswith(c * 3, m.start()) else c
+            end = _ENDS[opening].match(text, m.start() + len(opening))
+            i = end.end() if end is not None else len(text)
+    return deepest

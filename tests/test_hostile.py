@@ -152,7 +152,7 @@ def test_a_fifo_is_refused_not_waited_on(tmp_path: Path, argv: list[str]) -> Non
 
 
 def test_brackets_in_strings_and_comments_do_not_nest() -> None:
-    from spectrl.specfile import _nesting
+    from spectrl.tomltext import nesting as _nesting
 
     cases = {
         "a = [1, [2, {b = 3}]]": 3,

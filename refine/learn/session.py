@@ -253,8 +253,16 @@ class Session:
         """With an executor, train ``edges`` as jobs at once, and the edges ``then()`` names as
         each ends (:func:`refine.learn.ahead.train_ahead`); without one, nothing: each edge
         is trained by :meth:`train` in its turn."""
-        if self.executor is not None and len(edges) >= 2:
-            train_ahead(self, self.executor, edges, then)
+        if self.executor is None or len(edges) < 2:
+            return
+
+        def keep(e: EdgeKey, job: EdgeJob, done: TrainedEdge) -> None:
+            self.done[e] = done
+            self.policies[e] = done.policy
+            self.remember(job, done)  # as a trainer's here: later calls reuse it
+
+        log_dir = self.config.log_dir
+        train_ahead(self.executor, edges, self.job, self.factory, log_dir, keep, then)
 
     def _count(self, edge: EdgeKey, tr: EdgeTrainer, done: int) -> None:
         self.timesteps[edge] = tr.timesteps
