@@ -140,6 +140,14 @@ class ProcessExecutor(Executor):
                 i = futures.pop(fut)
                 try:
                     done[i] = fut.result()
+                except BrokenProcessPool:
+                    broken, error = True, DIED
+                    if size > 1:  # whose fault is unknown: no one's try counts
+                        again.append(i)
+                        continue
+                except Exception as exc:  # the job raised in its worker
+                    error = failure_text(exc)
+                else:  # outside the try: what on_done raises is the caller's, not the job's
                     added = tell(on_done, jobs, i, done[i])
                     tries += [0] * len(added)
                     if alone or broken:
@@ -148,13 +156,6 @@ class ProcessExecutor(Executor):
                         futures.update(self._submit(jobs, list(added)))
                         size += len(added)
                     continue
-                except BrokenProcessPool:
-                    broken, error = True, DIED
-                    if size > 1:  # whose fault is unknown: no one's try counts
-                        again.append(i)
-                        continue
-                except Exception as exc:  # the job raised in its worker
-                    error = failure_text(exc)
                 tries[i] += 1
                 if tries[i] > self.retries:
                     done[i] = JobFailed(jobs[i].name, tries[i], error)
