@@ -36,7 +36,9 @@ def probed_past_refine(
 ) -> Outcome:
     """PastRefine on ``e`` with the reachable starts found by exploring from β(u)."""
     u, v = e
-    if u == g.source or np.asarray(ro.success, dtype=bool).any():
+    if u == g.source:  # PastRefine never restricts the environment's initial distribution
+        return CannotRefine("past_refine", e, f"{u} is the source; its starts are the env's")
+    if np.asarray(ro.success, dtype=bool).any():
         return CannotRefine("past_refine", e, "probing is for an edge no run succeeded on")
     bounds = getattr(factory, "bounds", None)
     if bounds is None or replays(factory):
