@@ -94,16 +94,21 @@ class MakeEnv:
             ) from exc
 
 
+def outside(spec: Spec, box: Region) -> str | None:
+    """The first named region that misses ``box`` (every region must meet the box the
+    environment's states live in), or None."""
+    return next((n for n, reg in spec.regions.items() if reg.intersect(box).is_empty()), None)
+
+
 def check_regions(spec: Spec, table: EnvTable, box: Region, shown: str) -> None:
     """Every named region must meet the box the observations live in."""
-    for name, reg in spec.regions.items():
-        if reg.intersect(box).is_empty():
-            raise table.error(
-                f"regions.{name}",
-                f"region {name!r} lies outside the observation bounds {shown} of "
-                f"{table.id} (the spec reads "
-                f"{table.map.describe() if table.map else 'the observation'})",
-            )
+    if (name := outside(spec, box)) is not None:
+        raise table.error(
+            f"regions.{name}",
+            f"region {name!r} lies outside the observation bounds {shown} of "
+            f"{table.id} (the spec reads "
+            f"{table.map.describe() if table.map else 'the observation'})",
+        )
 
 
 def check_setter(table: EnvTable, factory: GymReplayFactory) -> None:

@@ -20,7 +20,14 @@ from typing import Any
 
 from envs.edge import EdgeEnvFactory
 from refine.book import LabelledLearner, RunBook
-from refine.config import DEFAULT_SCENARIO, RunConfig, default_out
+from refine.config import (
+    DEFAULT_SCENARIO,
+    RunConfig,
+    default_out,
+    flag,
+    is_spec_file,
+    recorded_target,
+)
 from refine.horizons import chain_horizons
 from refine.learn import EdgePolicy, LearnResult
 from refine.learn.plan import chain_switches
@@ -29,7 +36,7 @@ from refine.logs import run_log
 from refine.loop import AcceptedStep, Attempt, RefinementRun, RunHooks
 from refine.parallel import Executor, SerialExecutor, get_executor
 from refine.plots import plot_refinement, plot_success
-from refine.run import Checkpoint, RunDir, RunDirError, flag, resumed_options
+from refine.run import Checkpoint, RunDir, RunDirError, resumed_options
 from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
 from spectrl.regions import Region
@@ -61,10 +68,10 @@ def resolve(target: str, seed: int = 0) -> Target:
     regions are checked against it, and its own reset states must lie in β(source)."""
     from envs.adapters import edge_env_factory
     from envs.scenarios import layout_seeded
-    from envs.thirdparty import is_shipped, third_party
+    from envs.thirdparty import is_shipped, outside, third_party
 
     path = Path(target)
-    from_file = target.endswith(".toml") or path.exists()
+    from_file = is_spec_file(target)
     if from_file:
         spec = load_spec(path)
         if spec.env is None:
@@ -95,22 +102,12 @@ def resolve(target: str, seed: int = 0) -> Target:
             f"{path}: env {env!r} does not fit this spec ({e}); a spec on a shipped "
             "scenario's env keeps that scenario's dim and coords"
         ) from None
-    if from_file and (world := getattr(shipped, "bounds", None)) is not None:
-        _inside_world(spec, Region.box(*world), f"{path}: env {env!r}")
+    world = getattr(shipped, "bounds", None)  # a region outside it failed once training began
+    if from_file and world is not None and (out := outside(spec, Region.box(*world))):
+        box = ", ".join(f"{a:g}..{b:g}" for a, b in zip(*world, strict=True))
+        msg = f"region {out!r} lies outside the world [{box}] of {env!r}; move it inside"
+        raise AutoSpecError(f"{path}: regions.{out}: {msg}")
     return Target(name, spec, spec.compile(), shipped)
-
-
-def _inside_world(spec: Spec, world: Region, where: str) -> None:
-    """Every region of a spec file on a shipped env must meet its world (a target outside it
-    failed only once training began, with no region named)."""
-    for name, region in spec.regions.items():
-        if region.intersect(world).is_empty():
-            lo, hi = world.bounding_box()
-            box = ", ".join(f"{a:g}..{b:g}" for a, b in zip(lo, hi, strict=True))
-            raise AutoSpecError(
-                f"{where}: regions.{name}: region {name!r} lies outside the world [{box}]; "
-                "move it inside"
-            )
 
 
 @dataclass
@@ -208,8 +205,7 @@ def run_target(
         target, config = target or DEFAULT_SCENARIO, config or RunConfig()
         tgt = resolve(target, config.layout_seed)
         path = Path(out) if out is not None else default_out(target, config.seed)
-        if target.endswith(".toml") or Path(target).exists():  # --resume from any directory
-            target = str(Path(target).resolve())
+        target = recorded_target(target)  # a spec file by its absolute path
         run = RunDir.create(path, target, config, tgt.spec.to_toml())
     try:
         if resume and (run.path / "spec.toml").read_text(encoding="utf-8") != tgt.spec.to_toml():

@@ -26,7 +26,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from refine.config import DEFAULT_SCENARIO, RESUMABLE
+from refine.config import DEFAULT_SCENARIO, RESUMABLE, flag
 
 
 def _prog() -> str:
@@ -124,7 +124,7 @@ def _run_options(run: argparse.ArgumentParser) -> None:
         action="store_true",
         help="continue the run in --out from its last checkpoint, with the options it was "
         "started with (changing any but "
-        + ", ".join("--" + k.replace("_", "-") for k in RESUMABLE)
+        + ", ".join("--" + flag(k) for k in RESUMABLE)
         + " is refused)",
     )
     out.add_argument(

@@ -54,12 +54,28 @@ def recommended(target: str | None) -> dict[str, Any]:
     return dict(RECOMMENDED.get(target or DEFAULT_SCENARIO, {}))
 
 
+def is_spec_file(target: str) -> bool:
+    """Whether ``target`` names a spec file rather than a scenario or env id (as
+    :func:`refine.app.resolve` reads it)."""
+    return target.endswith(".toml") or Path(target).exists()
+
+
+def recorded_target(target: str) -> str:
+    """How a run records its target: a spec file by its absolute path, so that ``--resume``
+    works from any directory; a scenario name or env id as it is."""
+    return str(Path(target).resolve()) if is_spec_file(target) else target
+
+
 def default_out(target: str, seed: int) -> Path:
     """``runs/<name>-seed<seed>``: a spec file's stem, or the scenario name or env id (with
     ``/`` replaced), as :func:`refine.app.resolve` names the target."""
-    path = Path(target)
-    name = path.stem if target.endswith(".toml") or path.exists() else target.replace("/", "_")
+    name = Path(target).stem if is_spec_file(target) else target.replace("/", "_")
     return Path("runs") / f"{name}-seed{seed}"
+
+
+def flag(name: str) -> str:
+    """A :class:`RunConfig` field's command-line flag, without its dashes."""
+    return name.replace("_", "-")
 
 
 PPO_CONFIGS = ("fast", "paper")
@@ -246,7 +262,7 @@ class RunConfig:
 
 
 def _flag(key: str, value: Any) -> str:
-    return f"--{key.replace('_', '-')} {value}"
+    return f"--{flag(key)} {value}"
 
 
 def _is_a(value: Any, want: type) -> bool:

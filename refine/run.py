@@ -33,7 +33,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from refine.config import DEFAULT_SCENARIO, RESUMABLE, RunConfig, default_out
+from refine.config import (
+    DEFAULT_SCENARIO,
+    RESUMABLE,
+    RunConfig,
+    default_out,
+    flag,
+    recorded_target,
+)
 from refine.learn import EdgePolicy, LearnError, load_policies, save_policies
 from refine.learn.policy import policy_file
 from spectrl.atomic import atomic_write_text
@@ -383,7 +390,7 @@ def resumed_options(
     seed = config.seed if config is not None else 0
     path = Path(out) if out is not None else default_out(target or DEFAULT_SCENARIO, seed)
     saved_target, saved = read_options(path)
-    if target is not None and target != saved_target:
+    if target is not None and recorded_target(target) != recorded_target(saved_target):
         raise RunDirError(
             f"{path} is a run of {saved_target!r}, not {target!r}; resume it without naming "
             "a target, or start a new run with another --out"
@@ -405,8 +412,3 @@ def resumed_options(
             f"{', '.join('--' + flag(k) for k in RESUMABLE)} may change on resume)"
         )
     return saved_target, config, path, changed
-
-
-def flag(name: str) -> str:
-    """A RunConfig field's command-line flag."""
-    return name.replace("_", "-")

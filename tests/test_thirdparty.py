@@ -345,6 +345,8 @@ def test_a_third_party_env_through_the_cli_is_certified(
     assert "100 of 100 reset states of tinyenvs/Point-v0 (100%) lie in β(START)" in log
     monkeypatch.chdir(tmp_path / "run")  # the spec file was named relative to tmp_path
     assert main(["run", "--out", str(out), "--resume", "--quiet", "--no-progress"]) == 0
+    monkeypatch.chdir(tmp_path)  # naming it as it was named is the same target
+    assert main(["run", "spec.toml", "--out", str(out), "--resume", "--quiet"]) == 0
     meta = json.loads((out / "certified.json").read_text())["meta"]
     recorded = loads_spec(meta["spec_toml"])
     assert recorded.env_table is not None and recorded.env_table.id == "tinyenvs/Point-v0"
