@@ -11,3 +11,7 @@ class EnvError(AutoSpecError, ValueError):
 
 class LayoutError(EnvError):
     """A rooms layout (grid, doors, regions) is malformed."""
+
+
+class UnknownEnvError(LayoutError):
+    """A name that is no shipped scenario or env id (the message lists the closest)."""

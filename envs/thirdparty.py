@@ -54,11 +54,14 @@ def check_id(table: EnvTable) -> gym.envs.registration.EnvSpec:
     try:
         registered = gym.spec(table.id)
     except gym.error.Error as exc:
-        hint = (
-            ""
-            if table.modules
-            else "; if a package registers it, name that package in [env].modules"
-        )
+        hint = ""
+        if table.plain:
+            hint = (
+                "; if a package registers it, write an [env] table instead: "
+                f'id = "{table.id}" and modules = ["<the package>"]'
+            )
+        elif not table.modules:
+            hint = "; if a package registers it, name that package in [env].modules"
         raise table.error("id", f"{exc}{hint}") from exc
     point = registered.entry_point
     where = point.split(":")[0] if isinstance(point, str) else getattr(point, "__module__", "")

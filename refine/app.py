@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from envs.edge import EdgeEnvFactory
+from envs.errors import UnknownEnvError
 from refine.book import LabelledLearner, RunBook
 from refine.config import (
     DEFAULT_SCENARIO,
@@ -98,6 +99,8 @@ def resolve(target: str, seed: int = 0) -> Target:
     except AutoSpecError as e:
         if not from_file:
             raise
+        if isinstance(e, UnknownEnvError):
+            raise AutoSpecError(f"{path}: env: {e}") from None
         raise AutoSpecError(
             f"{path}: env {env!r} does not fit this spec ({e}); a spec on a shipped "
             "scenario's env keeps that scenario's dim and coords"

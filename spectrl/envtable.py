@@ -105,7 +105,14 @@ class EnvTable:
         if pos is None and not what.startswith("regions."):
             pos = self.where.get("env")
         loc = f"{self.file}:{pos[0]}:{pos[1]}:" if pos else f"{self.file}:"
+        if what == "id" and self.plain:
+            return f"{loc} env"
         return f"{loc} {what if what.startswith('regions.') else f'[env].{what}'}"
+
+    @property
+    def plain(self) -> bool:
+        """Whether the spec wrote ``env = "<id>"`` rather than an ``[env]`` table."""
+        return "id" not in self.where and bool(self.where.get("env"))
 
     def error(self, what: str, message: str) -> SpecError:
         return SpecError(f"{self.at(what)}: {message}")

@@ -491,3 +491,16 @@ def test_a_run_stopped_just_after_a_step_checkpoint_keeps_its_picture(
     assert main([*ARGS, "--out", str(out), "--quiet", "--no-progress"]) == 130
     assert RunDir.open(out).checkpoint() is not None
     assert (out / "regions_step1.png").exists()
+
+
+def test_a_spec_naming_a_misspelt_shipped_env_gets_the_closest_ids(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = (ROOT / "envs" / "specs" / "reach9.toml").read_text(encoding="utf-8")
+    assert 'env = "autospec/ReachRefine9-v0"' in text
+    spec = tmp_path / "typo.toml"
+    spec.write_text(text.replace("ReachRefine9", "ReachRefin9"), encoding="utf-8")
+    assert main(["run", str(spec), "--out", str(tmp_path / "run"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}: env: unknown scenario or env id 'autospec/ReachRefin9-v0'" in err
+    assert "did you mean 'autospec/ReachRefine9-v0'" in err and "does not fit" not in err

@@ -63,6 +63,15 @@ ERRORS = [
         ":7:1: [env].id:",
         "Did you mean: `CartPole`?; if a package registers it, name that package in [env].modules",
     ),
+    (
+        (
+            '[env]\nid = "tinyenvs/Point-v0"\nmodules = ["tests.tiny_env"]\nhorizon = 20',
+            'env = "CartPol-v1"',
+        ),
+        ":6:1: env:",
+        "Did you mean: `CartPole`?; if a package registers it, write an [env] table instead: "
+        'id = "CartPol-v1"',
+    ),
     (('"tests.tiny_env"', '"tests.no_such_module"'), ":8:1: [env].modules:", "cannot import"),
     (
         (HORIZON, f"{HORIZON}\nmap = [0]"),

@@ -13,7 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from envs.errors import LayoutError
+from envs.errors import LayoutError, UnknownEnvError
 from envs.scenarios.base import Box, Regions, Scenario, box, complement_boxes
 from envs.scenarios.dirl import SPEC_FILES_9, SPEC_FILES_16, dirl9, dirl16
 from envs.scenarios.hundred import RANDOM_SPEC, hundred, random100_spec, random_hundred
@@ -48,10 +48,23 @@ def get_scenario(name: str, **kwargs: Any) -> Scenario:
     try:
         factory = SCENARIOS[name]
     except KeyError as exc:
-        raise LayoutError(f"unknown scenario {name!r}; known: {scenario_names()}") from exc
+        raise unknown(name) from exc
     if name == "random100" and "seed" not in kwargs:
         raise LayoutError("scenario 'random100' needs seed=<int>")
     return factory(**kwargs)
+
+
+def unknown(name: str) -> UnknownEnvError:
+    """The error for a name that is no scenario or shipped id, with the closest ones."""
+    from envs.scenarios.ids import PANDA_ID, ROOMS_IDS
+
+    known = [*scenario_names(), "panda_wall", *ROOMS_IDS, PANDA_ID]
+    lower = {k.lower(): k for k in known}
+    close = difflib.get_close_matches(name, known, n=3) or [
+        lower[k] for k in difflib.get_close_matches(name.lower(), list(lower), n=3)
+    ]
+    hint = f"did you mean {' or '.join(map(repr, close))}? " if close else ""
+    return UnknownEnvError(f"unknown scenario or env id {name!r}; {hint}known: {known}")
 
 
 def spec_for(name: str, key: str | None = None, *, seed: int | None = None) -> Spec:
@@ -74,13 +87,7 @@ def spec_for(name: str, key: str | None = None, *, seed: int | None = None) -> S
             raise LayoutError(f"the Panda scenario has one spec, not {key!r}")
         return packaged_spec(PANDA_SPEC_FILE)
     if scenario not in SCENARIOS:
-        known = [*scenario_names(), "panda_wall", *ROOMS_IDS, PANDA_ID]
-        lower = {k.lower(): k for k in known}
-        close = difflib.get_close_matches(name, known, n=3) or [
-            lower[k] for k in difflib.get_close_matches(name.lower(), list(lower), n=3)
-        ]
-        hint = f"did you mean {' or '.join(map(repr, close))}? " if close else ""
-        raise LayoutError(f"unknown scenario or env id {name!r}; {hint}known: {known}")
+        raise unknown(name)
     extra = {"seed": 0 if seed is None else seed} if scenario == "random100" else {}
     return get_scenario(scenario, **extra).load_spec(key)
 
