@@ -28,6 +28,7 @@ from refine.config import (
     flag,
     is_spec_file,
     recorded_target,
+    shown_target,
 )
 from refine.horizons import chain_horizons
 from refine.learn import EdgePolicy, LearnResult
@@ -307,7 +308,7 @@ def _announce(ctx: _Run, config: RunConfig) -> None:
     g, b = ctx.tgt.graph, ctx.book.budget
     LOG.info(
         "AutoSpec on %s: %d vertices, %d edges; learner %s, p = %s, seed %d; run directory %s",
-        ctx.book.target,
+        shown_target(ctx.book.target),
         len(g.vertices),
         len(g.edges),
         config.learner,

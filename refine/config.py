@@ -66,6 +66,18 @@ def recorded_target(target: str) -> str:
     return str(Path(target).resolve()) if is_spec_file(target) else target
 
 
+def shown_target(target: str) -> str:
+    """A recorded target as a log shows it: a spec file under this directory relative to it
+    (the absolute record is for ``--resume``; a log read elsewhere should not carry it)."""
+    if not is_spec_file(target):
+        return target
+    path = Path(target)
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def default_out(target: str, seed: int) -> Path:
     """``runs/<name>-seed<seed>``: a spec file's stem, or the scenario name or env id (with
     ``/`` replaced), as :func:`refine.app.resolve` names the target."""

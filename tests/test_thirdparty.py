@@ -352,6 +352,7 @@ def test_a_third_party_env_through_the_cli_is_certified(
     assert main(["--verify", str(out / "certified.json")]) == 0
     log = (out / "refinement.log").read_text()
     assert "100 of 100 reset states of tinyenvs/Point-v0 (100%) lie in β(START)" in log
+    assert " AutoSpec on spec.toml: " in log.splitlines()[0]  # as named, not the absolute record
     monkeypatch.chdir(tmp_path / "run")  # the spec file was named relative to tmp_path
     assert main(["run", "--out", str(out), "--resume", "--quiet", "--no-progress"]) == 0
     monkeypatch.chdir(tmp_path)  # naming it as it was named is the same target
