@@ -303,6 +303,9 @@ class _Loader:
         self.resolving.pop()
         if reg.is_empty():
             raise self.fail(f"region {rname!r} is empty; check its bounds", where)
+        if reg.thin_and_strict():
+            msg = "has no interior, and its strict rows (<) may leave it empty; give it width"
+            raise self.fail(f"region {rname!r} {msg}", where)
         self.resolved[rname] = reg
         return reg
 

@@ -367,6 +367,12 @@ BASE = (
         ),
         ("[regions.b]\nsphere = { r = 1 }\n", "t.toml:6:10:", "exactly one of box"),
         ('[regions.b]\nunion = ["b"]\n', "t.toml:6:10:", "cycle"),
+        (
+            "[regions.b]\npolytope = { A = [[1, 0], [-1, 0], [0, 1], [0, -1]], b = [0, 0, 1, 0], "
+            "strict = [true, false, false, false] }\n",
+            "t.toml:6:10:",
+            "region 'b' has no interior, and its strict rows (<) may leave it empty; give it width",
+        ),
         ("[regions.or]\nbox = { lo = [0, 0], hi = [1, 1] }\n", "t.toml:6:10:", "keyword"),
         (
             "[regions.b]\npolytope = { A = [[1, 0]], b = [1, 2] }\n",

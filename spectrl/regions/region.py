@@ -126,6 +126,12 @@ class Region:
     def is_empty(self) -> bool:
         return all(p.is_empty() for p in self.pieces)
 
+    def thin_and_strict(self) -> bool:
+        """No piece has an interior and some piece has a strict row: :meth:`is_empty` (a test
+        of the closure) cannot tell such a region from an empty one (``x < 0 ∧ x >= 0``)."""
+        pieces = self.pieces
+        return any(any(p.strict) for p in pieces) and not any(p.has_interior() for p in pieces)
+
     def chebyshev(self) -> tuple[np.ndarray, float]:
         """Centre and radius of the piece with the largest inscribed ball."""
         if not self.pieces:
