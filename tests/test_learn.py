@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -564,3 +565,28 @@ def test_ppo_settings_for_speed_leave_the_numbers_alone(monkeypatch: pytest.Monk
     assert dist._validate_args
     assert torch.equal(fast, plain)
     assert not torch.equal(fast, torch.zeros_like(fast))
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu", "elu"])
+def test_the_actors_own_layers_give_predicts_actions_bit_for_bit(activation: str) -> None:
+    """``EdgePolicy.act`` runs an MLP actor's layers as ``addmm`` kernels of its own parameter
+    tensors (ELU has none here: SB3's modules run); after the network changes in place (as
+    training and warm starts change it) the actions are still ``predict``'s."""
+    from stable_baselines3 import PPO
+
+    from refine.learn.policy import EdgePolicy, _actor_layers
+    from refine.learn.ppo import FAST
+
+    env = gym.make("MountainCarContinuous-v0")
+    act_fn = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}[activation]
+    model = PPO("MlpPolicy", env, policy_kwargs={"activation_fn": act_fn}, device="cpu", seed=0)
+    pol = EdgePolicy(("u", "v"), model, FAST, np.zeros(2), 10)
+    assert (_actor_layers(model.policy) is None) == (activation == "elu")
+    obs = np.random.default_rng(0).uniform(-1, 1, (9, 2)).astype(np.float32)
+    for _ in range(3):
+        for rows in (obs[:1], obs):
+            want, _ = model.predict(rows, deterministic=True)
+            np.testing.assert_array_equal(pol.act(rows), np.asarray(want, np.float32))
+        with torch.no_grad():  # as an optimizer step or load_state_dict does: in place
+            for p in model.policy.parameters():
+                p.add_(0.1 * torch.randn_like(p))

@@ -11,8 +11,9 @@ from __future__ import annotations
 import io
 import json
 import os
+import weakref
 import zlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -24,6 +25,8 @@ from numpy.typing import NDArray
 from stable_baselines3 import PPO
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy, BaseModel
+from stable_baselines3.common.torch_layers import FlattenExtractor
+from torch import nn
 
 from envs.types import FloatArray
 from refine.learn.ppo import ObsScaler, PPOConfig, set_threads, silenced
@@ -48,6 +51,56 @@ def _plain(pol: Any) -> bool:
     )
 
 
+#: an activation module and the function it applies
+ACTIVATIONS: dict[type, Callable[[torch.Tensor], torch.Tensor]] = {
+    nn.Tanh: torch.tanh,
+    nn.ReLU: torch.relu,
+}
+#: an actor's layers as (weight transposed, bias, activation) by policy (None: not an MLP)
+Layers = tuple[tuple[torch.Tensor, torch.Tensor, Any], ...]
+_LAYERS: weakref.WeakKeyDictionary[ActorCriticPolicy, Layers | None] = weakref.WeakKeyDictionary()
+
+
+def _actor_layers(pol: ActorCriticPolicy) -> Layers | None:
+    """The actor of a flat-observation MLP policy as views of its own parameter tensors
+    (trained and loaded in place, so the views stay current), or ``None`` for any other."""
+    if pol not in _LAYERS:
+        _LAYERS[pol] = _mlp(pol)
+    return _LAYERS[pol]
+
+
+def _mlp(pol: ActorCriticPolicy) -> Layers | None:
+    net = getattr(pol.mlp_extractor, "policy_net", None)
+    flat = type(pol.pi_features_extractor) is FlattenExtractor
+    if not flat or len(pol.observation_space.shape or ()) != 1 or type(net) is not nn.Sequential:
+        return None
+    out: list[tuple[torch.Tensor, torch.Tensor, Any]] = []
+    for m in [*net, pol.action_net]:
+        if type(m) is nn.Linear and m.bias is not None:
+            out.append((m.weight.t(), m.bias, None))
+        elif type(m) in ACTIVATIONS and out and out[-1][2] is None:
+            out[-1] = (out[-1][0], out[-1][1], ACTIVATIONS[type(m)])
+        else:
+            return None
+    return tuple(out)
+
+
+def _actor_mean(pol: ActorCriticPolicy, obs: torch.Tensor) -> torch.Tensor:
+    """The actor's output: for an MLP, the same ``addmm`` and activation kernels as its
+    modules run (``nn.Linear`` is ``addmm`` on a batch), bit for bit, without the module calls
+    that cost most of a small batch's pass."""
+    layers = _actor_layers(pol)
+    if layers is None:
+        features = BaseModel.extract_features(pol, obs, pol.pi_features_extractor)
+        mean: torch.Tensor = pol.action_net(pol.mlp_extractor.forward_actor(features))
+        return mean
+    h = obs.float()
+    for wt, b, f in layers:
+        h = torch.addmm(b, h, wt)
+        h = h if f is None else f(h)
+    return h
+
+
 def _gaussian_action(
     pol: ActorCriticPolicy, obs: torch.Tensor, deterministic: bool
 ) -> torch.Tensor:
@@ -55,8 +108,7 @@ def _gaussian_action(
     construction and checks were about a sixth of a long path's rollout): the mean, or
     ``Normal(mean, std).rsample()`` as torch draws it (one ``normal_`` of the batch's shape),
     the same numbers from the same generator."""
-    features = BaseModel.extract_features(pol, obs, pol.pi_features_extractor)
-    mean: torch.Tensor = pol.action_net(pol.mlp_extractor.forward_actor(features))
+    mean = _actor_mean(pol, obs)
     if deterministic:
         return mean
     std = torch.ones_like(mean) * pol.log_std.exp()
@@ -98,7 +150,8 @@ class EdgePolicy:
             else:
                 a = pol._predict(t, deterministic=deterministic).numpy()
         box = cast(spaces.Box, pol.action_space)
-        out = np.clip(a.reshape(-1, *(box.shape or ())), box.low, box.high)
+        # np.clip's wrapper costs more than the clipping on a few rows; the same numbers
+        out = np.minimum(np.maximum(a.reshape(-1, *(box.shape or ())), box.low), box.high)
         return np.asarray(out, dtype=np.float32)
 
     def meta(self) -> dict[str, Any]:
