@@ -161,8 +161,9 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     for key in (*opts, "hop_stop", "deterministic"):
         if getattr(args, key) is not None:
             base[key] = getattr(args, key)
-    if args.run_workers > 1:  # where a run's jobs run; its results do not depend on it
-        base.update(workers=args.run_workers, backend=args.backend, address=args.address)
+    # where a run's jobs run (its results do not depend on it): --run-workers, not the
+    # recommended worker per core, which runs side by side (--workers) would oversubscribe
+    base.update(workers=args.run_workers, backend=args.backend, address=args.address)
     if args.baseline:
         base["max_refinements"] = 0
     if args.quick:

@@ -33,7 +33,8 @@ LEGACY = {"hop_horizon": 0.0, "hop_stop": 0.0, "retries": 0, "warm_start": False
 
 #: the options of the large worlds (random100's plans of 67-95 edges, hundred's of 45): the
 #: paper's 80k timesteps per edge and 1000 rollouts, RouteRefine's chains per group of start
-#: states, random actions for stuck runs, 20 steps
+#: states, random actions for stuck runs, 20 steps; a worker per core, which changes no number
+#: (random100 layout 3, four steps: 1,114.5 s serial, 986.1 s on 2 workers, the same results)
 LARGE: dict[str, Any] = {
     "timesteps": 80_000,
     "n_eval": 1000,
@@ -42,6 +43,7 @@ LARGE: dict[str, Any] = {
     "unstick": 5,
     "unstick_steps": 5,
     "max_refinements": 20,
+    "workers": 0,
 }
 #: per scenario, the options its results in the README were measured with. The CLI starts a
 #: run of the scenario from them (an option given on the command line wins); the defaults
