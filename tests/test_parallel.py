@@ -65,6 +65,35 @@ def die(_: int) -> None:
     os.kill(os.getpid(), signal.SIGKILL)
 
 
+def bar_and_sigint(seconds: float) -> bool:
+    """Draw a (silent) tqdm bar, as learners do, work for ``seconds``, and say whether Ctrl-C
+    is ignored here."""
+    from tqdm import tqdm
+
+    with tqdm(total=1, disable=True) as bar:
+        bar.update(1)
+    time.sleep(seconds)
+    return signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+
+
+INTERRUPTED = """
+import sys
+sys.path.insert(0, "tests")
+from refine.parallel import Job, ProcessExecutor
+from test_parallel import bar_and_sigint
+
+def ctrl_c(i, ignored):  # as Ctrl-C in the run while the other job is busy in its worker
+    print(ignored)
+    raise KeyboardInterrupt
+
+try:
+    with ProcessExecutor(2) as ex:
+        ex.map([Job("quick", bar_and_sigint, (0.0,)), Job("busy", bar_and_sigint, (60.0,))], ctrl_c)
+except KeyboardInterrupt:
+    pass
+"""
+
+
 def _jobs(n: int) -> list[Job[int]]:
     return [Job(f"square{i}", square, (i,)) for i in range(n)]
 
@@ -153,6 +182,17 @@ def test_a_dead_worker_is_replaced_and_its_job_tried_again(
     assert isinstance(out[0], JobFailed) and "worker process died" in out[0].error
     assert out[1:] == [0, 1, 4], "a death is charged to the job that died, not its neighbours"
     assert pool.map(_jobs(2)) == [0, 1], "the pool works again afterwards"
+
+
+def test_an_interrupted_pool_leaks_nothing_and_its_workers_leave_ctrl_c_to_the_run() -> None:
+    # Ctrl-C reaches a terminal's whole process group; a worker must not die of it mid-job,
+    # and ending the workers at once used to leak tqdm's lock ("leaked semaphore objects")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-c", INTERRUPTED]
+    out = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "True"
+    assert "leaked" not in out.stderr, out.stderr
 
 
 def test_ray_runs_jobs_and_reports_failures() -> None:

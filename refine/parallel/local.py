@@ -12,6 +12,7 @@ import logging
 import logging.handlers
 import multiprocessing
 import os
+import signal
 import threading
 import time
 from collections.abc import Sequence
@@ -39,6 +40,14 @@ DIED = "a worker process died (killed, or out of memory) while this job was unfi
 
 
 def _start_worker(logs: Any, parent: int) -> None:
+    # Ctrl-C reaches the whole process group; the parent alone decides, and ends the workers
+    # (a worker that died of it mid-job left the pool's semaphores to the resource tracker)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # tqdm's bars share a multiprocessing lock by default, registered with the parent's
+    # resource tracker; a worker ended at once (an interrupted run) leaked it, with a warning
+    from tqdm import tqdm
+
+    tqdm.set_lock(threading.RLock())
     # before torch is imported: its thread pools read these once
     os.environ["OMP_NUM_THREADS"] = "1"
     os.environ["MKL_NUM_THREADS"] = "1"
