@@ -40,8 +40,8 @@ DIED = "a worker process died (killed, or out of memory) while this job was unfi
 
 
 def _start_worker(logs: Any, parent: int) -> None:
-    # Ctrl-C reaches the whole process group; the parent alone decides, and ends the workers
-    # (a worker that died of it mid-job left the pool's semaphores to the resource tracker)
+    # Ctrl-C reaches a terminal's whole process group; the run alone decides what it means
+    # (it stops and ends its workers), so a job is never cut short as if it had failed
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # tqdm's bars share a multiprocessing lock by default, registered with the parent's
     # resource tracker; a worker ended at once (an interrupted run) leaked it, with a warning
