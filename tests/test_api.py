@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import pytest
 
 import refine
@@ -53,6 +54,7 @@ def _rollout_builds_the_runs_layout(policy: refine.PathPolicy) -> None:
 
 
 def test_the_api_example_runs_and_the_loaded_policy_reproduces_the_run(tmp_path: Path) -> None:
+    gym.registry.pop("quickstart/Glide-v0", None)  # the example registers it each run
     example = runpy.run_path(str(ROOT / "examples" / "python_api.py"), run_name="example")
     out = tmp_path / "run"
     res = example["main"](["--timesteps", "2048", "--n-eval", "24", "--out", str(out)])

@@ -6,6 +6,7 @@ from __future__ import annotations
 import runpy
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium import spaces
@@ -102,6 +103,7 @@ def test_run_edge_stays_at_the_wall_without_and_gets_off_it_with(rule: Unstick |
 
 
 def test_the_saved_path_policy_unsticks_as_the_run_did(tmp_path: Path) -> None:
+    gym.registry.pop("quickstart/Glide-v0", None)  # the example registers it each run
     example = runpy.run_path(str(ROOT / "examples" / "python_api.py"), run_name="example")
     spec = tmp_path / "glide.toml"
     spec.write_text(example["SPEC"])
