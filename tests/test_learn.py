@@ -590,3 +590,5 @@ def test_the_actors_own_layers_give_predicts_actions_bit_for_bit(activation: str
         with torch.no_grad():  # as an optimizer step or load_state_dict does: in place
             for p in model.policy.parameters():
                 p.add_(0.1 * torch.randn_like(p))
+        first = model.policy.mlp_extractor.policy_net[0]  # and a parameter replaced outright
+        first.weight = torch.nn.Parameter(first.weight.detach() * 1.5)

@@ -56,14 +56,14 @@ ACTIVATIONS: dict[type, Callable[[torch.Tensor], torch.Tensor]] = {
     nn.Tanh: torch.tanh,
     nn.ReLU: torch.relu,
 }
-#: an actor's layers as (weight transposed, bias, activation) by policy (None: not an MLP)
-Layers = tuple[tuple[torch.Tensor, torch.Tensor, Any], ...]
+#: an actor's layers as (linear module, activation) by policy (None: not an MLP)
+Layers = tuple[tuple[nn.Linear, Any], ...]
 _LAYERS: weakref.WeakKeyDictionary[ActorCriticPolicy, Layers | None] = weakref.WeakKeyDictionary()
 
 
 def _actor_layers(pol: ActorCriticPolicy) -> Layers | None:
-    """The actor of a flat-observation MLP policy as views of its own parameter tensors
-    (trained and loaded in place, so the views stay current), or ``None`` for any other."""
+    """The actor of a flat-observation MLP policy as its linear modules and activations (their
+    parameters are read at each pass, whatever replaced them), or ``None`` for any other."""
     if pol not in _LAYERS:
         _LAYERS[pol] = _mlp(pol)
     return _LAYERS[pol]
@@ -74,12 +74,12 @@ def _mlp(pol: ActorCriticPolicy) -> Layers | None:
     flat = type(pol.pi_features_extractor) is FlattenExtractor
     if not flat or len(pol.observation_space.shape or ()) != 1 or type(net) is not nn.Sequential:
         return None
-    out: list[tuple[torch.Tensor, torch.Tensor, Any]] = []
+    out: list[tuple[nn.Linear, Any]] = []
     for m in [*net, pol.action_net]:
         if type(m) is nn.Linear and m.bias is not None:
-            out.append((m.weight.t(), m.bias, None))
-        elif type(m) in ACTIVATIONS and out and out[-1][2] is None:
-            out[-1] = (out[-1][0], out[-1][1], ACTIVATIONS[type(m)])
+            out.append((m, None))
+        elif type(m) in ACTIVATIONS and out and out[-1][1] is None:
+            out[-1] = (out[-1][0], ACTIVATIONS[type(m)])
         else:
             return None
     return tuple(out)
@@ -95,8 +95,8 @@ def _actor_mean(pol: ActorCriticPolicy, obs: torch.Tensor) -> torch.Tensor:
         mean: torch.Tensor = pol.action_net(pol.mlp_extractor.forward_actor(features))
         return mean
     h = obs.float()
-    for wt, b, f in layers:
-        h = torch.addmm(b, h, wt)
+    for lin, f in layers:
+        h = torch.addmm(lin.bias, h, lin.weight.t())
         h = h if f is None else f(h)
     return h
 
