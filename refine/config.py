@@ -147,6 +147,11 @@ class RunConfig:
     hop_stop: float = _opt(
         0.998, "RouteRefine: a hop stops training once its check reaches this (0: --stop-at)"
     )
+    hop_keep: float = _opt(
+        0.0,
+        "RouteRefine: past half its budget, a hop confirmed at this stops, and a warm start "
+        "confirmed at it is not retrained (0: off)",
+    )
     warm_start: bool = _opt(
         True, "RouteRefine: a hop starts from the previous hop's policy where that one reaches it"
     )
@@ -186,6 +191,8 @@ class RunConfig:
                 raise _error(f"{key} must be in (0, 1], got {getattr(self, key)}")
         if not 0.0 <= self.hop_stop <= 1.0:
             raise _error(f"hop_stop must be in (0, 1] or 0 (off), got {self.hop_stop}")
+        if not 0.0 <= self.hop_keep <= 1.0:
+            raise _error(f"hop_keep must be in (0, 1] or 0 (off), got {self.hop_keep}")
 
     def learn_config(self, *, log_dir: str | None = None, progress: bool = False) -> LearnConfig:
         from refine.learn import LearnConfig, Unstick, get_config
@@ -209,6 +216,7 @@ class RunConfig:
             restarts=self.restarts,
             stop_at=self.stop_at,
             hop_stop_at=self.hop_stop or None,
+            hop_keep_at=self.hop_keep or None,
             warm_start=self.warm_start,
             confirm=self.confirm,
             unstick=Unstick(self.unstick, self.unstick_steps) if self.unstick else None,

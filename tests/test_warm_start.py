@@ -19,7 +19,7 @@ from refine.learn.callbacks import Check
 from refine.learn.policy import load_params, warm_params
 from refine.learn.session import Session
 from refine.learn.trainer import best_of_restarts
-from spectrl.errors import LearnError
+from spectrl.errors import AutoSpecError, LearnError
 from spectrl.graph import AbstractGraph
 
 torch.set_num_threads(1)
@@ -165,3 +165,63 @@ def test_runs_start_warm_by_default_and_older_runs_resume_cold() -> None:
     assert RunConfig().learn_config().warm_start
     assert not RunConfig(warm_start=False).learn_config().warm_start
     assert not RunConfig.from_json({"seed": 1}).warm_start  # a run.json from before the option
+
+
+def confirming(captured: dict[str, dict[str, np.ndarray]], confirms: dict[int, int]) -> object:
+    """An ``evaluate`` whose checks all pass (8 of 8) and whose confirmation after ``t``
+    timesteps has ``confirms[t]`` (else 6) successes of 8; the network at each confirmation
+    is kept."""
+
+    def evaluate(self: EdgeTrainer, n: int, salt: str) -> Fake:
+        if salt.startswith("confirm"):
+            t = int(salt.removeprefix("confirm"))
+            captured[salt] = params(self)
+            k = confirms.get(t, 6)
+            return Fake(k / 8, k, 8)
+        return Fake(1.0, 8, 8)
+
+    return evaluate
+
+
+def test_a_warm_start_confirmed_at_keep_at_is_kept_not_trained_again(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    captured: dict[str, dict[str, np.ndarray]] = {}
+    kw = dict(warm_start=True, stop_at=0.99, confirm=8, edge_timesteps=1024)
+    s, off = session(nine, **kw, hop_keep_at=0.9), session(nine, **kw)
+    # the offered network: 8 of 8, then 7 of 8 confirming (15/16 = 0.9375, short of 0.99)
+    monkeypatch.setattr(EdgeTrainer, "evaluate", confirming(captured, {0: 7}))
+    t = best_of_restarts(EdgeTrainer(s.job(HOP), s.factory), [])
+    assert t.settled and not t.reached_stop and t.attempt == 0 and t.warm is not None
+    assert t.timesteps == 512  # half the budget, and no cold attempt after it
+    got, want = params(t), captured["confirm0"]
+    assert all(np.array_equal(got[k], want[k]) for k in want)  # the network it confirmed
+    # without keep_at, the same bet is lost and the hop trained again from PPO's start
+    lost = best_of_restarts(EdgeTrainer(off.job(HOP), off.factory), [])
+    assert not lost.settled and lost.timesteps == 512 + 1024
+
+
+def test_a_hop_confirmed_at_keep_at_stops_at_half_its_budget_with_that_network(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    captured: dict[str, dict[str, np.ndarray]] = {}
+    s = session(nine, stop_at=0.99, confirm=8, edge_timesteps=1024, hop_keep_at=0.9)
+    # 15/16 after 256 timesteps, 14/16 after 512: the better confirmation is the earlier one
+    monkeypatch.setattr(EdgeTrainer, "evaluate", confirming(captured, {256: 7, 512: 6}))
+    t = best_of_restarts(EdgeTrainer(s.job(HOP), s.factory), [])
+    assert t.settled and t.timesteps == 512 and t.best_confirmed() == 15 / 16
+    got, want = params(t), captured["confirm256"]
+    assert all(np.array_equal(got[k], want[k]) for k in want)
+    assert not all(np.array_equal(got[k], captured["confirm512"][k]) for k in want)
+    # not a hop: keep_at is the hops' only (hop_keep_at), so it trains its whole budget
+    first = best_of_restarts(EdgeTrainer(s.job(FIRST), s.factory), [])
+    assert not first.settled and first.timesteps == 1024
+
+
+def test_keeping_confirmed_hops_is_an_option_off_by_default() -> None:
+    assert RunConfig().learn_config().hop_keep_at is None  # runs recorded before it: the same
+    assert RunConfig(hop_keep=0.995).learn_config().hop_keep_at == 0.995
+    with pytest.raises(AutoSpecError, match="hop_keep"):
+        RunConfig(hop_keep=1.5)
+    with pytest.raises(LearnError, match="hop_keep_at must be in"):
+        LearnConfig(hop_keep_at=0.0)

@@ -20,6 +20,10 @@ from refine.learn.rollouts import EdgeRollouts
 
 #: a check must beat the best earlier one by this much to count as an improvement
 MIN_DELTA = 0.01
+#: the share of an edge's budget after which a confirmed ``keep_at`` stops it (and the share a
+#: warm start's bet gets): on 80 hops of four chains every warm start that reached its stop did
+#: so within 40k of 80k (docs/DESIGN.md §7e)
+KEEP_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -40,7 +44,13 @@ class EdgeTrainer(Protocol):
     timesteps: int
     reached_stop: bool
 
+    settled: bool
+
     def never_reached(self) -> bool: ...
+
+    def note_confirmed(self, pooled: float) -> None: ...
+
+    def best_confirmed(self) -> float: ...
 
     def evaluate(self, n: int, salt: str) -> EdgeRollouts: ...
 
@@ -105,10 +115,27 @@ class StopOnEstimate(TrainCallback):
         if self.confirm > 0:
             ro = self.trainer.evaluate(self.confirm, f"confirm{check.timesteps}")
             pooled = (check.p_hat * self.n_check + ro.successes) / (self.n_check + ro.n)
+            self.trainer.note_confirmed(pooled)
             if pooled < self.stop_at:
                 return True
         self.trainer.reached_stop = True
         return False
+
+
+class StopOnKeep(TrainCallback):
+    """Stop once the edge has had ``after`` timesteps and one of its confirmations (the check
+    and its ``confirm`` rollouts pooled, :class:`StopOnEstimate`) reached ``keep_at``: the
+    trainer then keeps the network of its best confirmation. The first ``after`` timesteps
+    aim at ``stop_at``; the rest are for an edge that is not yet good enough."""
+
+    def __init__(self, keep_at: float, after: int) -> None:
+        self.keep_at = keep_at
+        self.after = after
+
+    def on_check(self, check: Check) -> bool:
+        if self.trainer.timesteps >= self.after and self.trainer.best_confirmed() >= self.keep_at:
+            self.trainer.settled = True
+        return not self.trainer.settled
 
 
 class _Best(TrainCallback):
@@ -239,6 +266,8 @@ def stopping_rules(config: LearnConfig) -> list[TrainCallback]:
     out: list[TrainCallback] = []
     if config.stop_at is not None:
         out.append(StopOnEstimate(config.stop_at, config.confirm, config.n_check))
+        if config.keep_at is not None and config.confirm > 0:  # after the confirmation it reads
+            out.append(StopOnKeep(config.keep_at, int(config.edge_timesteps * KEEP_SHARE)))
     if config.patience is not None:
         out.append(StopOnPlateau(config.patience))
     if config.give_up is not None:

@@ -43,6 +43,13 @@ class LearnConfig:
       ``warm_gate`` of ``n_check`` rollouts is kept (a chain that turns a corner asks the
       network to unlearn its last hop); one that ends short of ``stop_at`` is trained again
       from PPO's own initialisation, as are restarts (docs/DESIGN.md §7e).
+    * ``keep_at``/``hop_keep_at``: once an edge (a hop) has had half its budget
+      (:data:`~refine.learn.callbacks.KEEP_SHARE`), a confirmation that pooled to at least
+      this stops it with the network it confirmed, and a warm start whose bet reached it is
+      kept rather than trained again (``None``: never; needs ``confirm`` > 0; at or above
+      the stop it changes nothing). A hop's stop
+      asks for about two failures in a thousand; most warm starts that missed it were
+      confirmed at 0.995 or more, and the retrain from scratch cost 50-80k timesteps more.
     * ``restarts``: an edge whose best check reached its target but not ``stop_at`` is
       trained again from another seed, at most this many times; the best attempt is kept.
     * ``keep_best``: when an edge stops below its best check estimate (patience, budget),
@@ -74,6 +81,8 @@ class LearnConfig:
     warm_gate: float = 0.5
     confirm: int = 0
     hop_stop_at: float | None = None
+    keep_at: float | None = None
+    hop_keep_at: float | None = None
     n_eval: int = 1000
     n_path_eval: int = 1000
     edge_horizon: int | None = None
@@ -97,7 +106,7 @@ class LearnConfig:
             raise LearnError(f"LearnConfig.n_path_eval must be >= 0, got {self.n_path_eval!r}")
         if self.edge_horizon is not None and self.edge_horizon < 1:
             raise LearnError(f"LearnConfig.edge_horizon must be >= 1, got {self.edge_horizon}")
-        for key in ("stop_at", "hop_stop_at"):
+        for key in ("stop_at", "hop_stop_at", "keep_at", "hop_keep_at"):
             v = getattr(self, key)
             if v is not None and not 0.0 < v <= 1.0:
                 raise LearnError(f"LearnConfig.{key} must be in (0, 1], got {v}")
@@ -122,7 +131,10 @@ class LearnConfig:
 
     def for_hop(self) -> LearnConfig:
         """What a hop (an edge with a horizon of its own) trains with."""
-        return self if self.hop_stop_at is None else self.replace(stop_at=self.hop_stop_at)
+        stop = self.stop_at if self.hop_stop_at is None else self.hop_stop_at
+        if (stop, self.hop_keep_at) == (self.stop_at, self.keep_at):
+            return self
+        return self.replace(stop_at=stop, keep_at=self.hop_keep_at)
 
     def to_json(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

@@ -19,6 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from envs.edge import EdgeEnvFactory
 from envs.types import BoolArray, FloatArray, TaskFn
 from refine.learn.callbacks import (
+    KEEP_SHARE,
     CallbackList,
     Check,
     StopAtBudget,
@@ -32,10 +33,6 @@ from refine.learn.ppo import ObsScaler, ScaledVecEnv, make_ppo
 from refine.learn.rollouts import EdgeRollouts
 from refine.learn.seeding import RngStreams
 from spectrl.graph import EdgeKey
-
-#: the share of an edge's timesteps a warm start may take before it counts as a bet lost: on
-#: 80 hops of four chains every warm start that reached its stop did so within 40k of 80k
-WARM_SHARE = 0.5
 
 
 class EdgeTrainer:
@@ -51,6 +48,10 @@ class EdgeTrainer:
         self.checks: list[Check] = []
         #: whether training stopped because the estimate reached ``stop_at`` (confirmed)
         self.reached_stop = False
+        #: whether training stopped at a confirmation that reached ``keep_at`` (StopOnKeep)
+        self.settled = False
+        #: the best confirmation's pooled estimate and the network it confirmed
+        self.confirmed: tuple[float, dict[str, Any]] | None = None
         self.seconds = 0.0
         self.eval_steps = 0
         #: this trainer's own global streams (PPO's seeding, action draws, minibatch shuffles)
@@ -125,6 +126,15 @@ class EdgeTrainer:
         self.seconds += other.seconds
         self.eval_steps += other.eval_steps
 
+    def note_confirmed(self, pooled: float) -> None:
+        """Remember the network at a confirmation, if it is the best one so far."""
+        if pooled > self.best_confirmed():
+            sd = self.policy.model.policy.state_dict()
+            self.confirmed = (pooled, {k: v.detach().clone() for k, v in sd.items()})
+
+    def best_confirmed(self) -> float:
+        return -1.0 if self.confirmed is None else self.confirmed[0]
+
     def never_reached(self) -> bool:
         """Whether no training episode and no check rollout has reached the target."""
         return self.train_hits == 0 and all(c.p_hat == 0.0 for c in self.checks)
@@ -163,6 +173,8 @@ class EdgeTrainer:
             check = self.chunk(min(cfg.eval_every, max(left, 1)))
             go = callback.on_check(check)
         callback.on_training_end()
+        if self.settled and self.confirmed is not None:  # the network that was confirmed
+            self.policy.model.policy.load_state_dict(self.confirmed[1])
         return self.policy
 
 
@@ -190,20 +202,27 @@ def best_of_restarts(
     returned, charged with the work of the others (PPO's outcome on one edge varies widely
     between seeds). A check at ``stop_at`` that its confirmation refuted is short of it. A
     warm start (:meth:`EdgeTrainer._try_warm`) that ends short of a ``stop_at`` is a bet lost:
-    the edge is trained once more from PPO's own initialisation, whatever it reached; the bet
-    gets ``WARM_SHARE`` of the edge's budget."""
+    the edge is trained once more from PPO's own initialisation, whatever it reached, unless a
+    confirmation reached ``keep_at`` (the attempt settled); the bet gets ``KEEP_SHARE`` of the
+    edge's budget."""
     cfg = trainer.job.config
     warm = trainer.warm is not None and cfg.stop_at is not None
     rules = stopping_rules(cfg)
     if warm:  # a warm start that learns at all learns fast (docs/DESIGN.md §7e)
-        rules.append(StopAtBudget(int(cfg.edge_timesteps * WARM_SHARE)))
+        rules.append(StopAtBudget(int(cfg.edge_timesteps * KEEP_SHARE)))
     trainer.train(CallbackList([*rules, *callbacks]))
     for attempt in range(1, cfg.restarts + 1 + warm):
-        if trainer.reached_stop or (trainer.best == 0.0 and not (warm and attempt == 1)):
+        if trainer.reached_stop or trainer.settled:
+            break
+        if trainer.best == 0.0 and not (warm and attempt == 1):
             break
         other = EdgeTrainer(trainer.job, trainer.factory, attempt)
         other.train(CallbackList([*stopping_rules(cfg), *fresh()]))
-        better = (other.reached_stop, other.best) > (trainer.reached_stop, trainer.best)
+        better = (other.reached_stop, other.settled, other.best) > (
+            trainer.reached_stop,
+            trainer.settled,
+            trainer.best,
+        )
         keep, drop = (other, trainer) if better else (trainer, other)
         keep.absorb(drop)
         trainer = keep
