@@ -11,6 +11,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import experiments
+import time_to
 
 pytestmark = pytest.mark.slow
 
@@ -63,3 +64,27 @@ def test_branch_chain_quick(tmp_path: Path) -> None:
         res = row[way]
         assert 0.0 <= res["product"] <= 1.0 and res["timesteps"] > 0
         assert res["hops"][-1][1] == "T"
+
+
+def test_time_to_races_two_arms_and_stops_each_at_the_bar(tmp_path: Path) -> None:
+    log = tmp_path / "refinement.log"
+    log.write_text(
+        "t   edge A -> B: trained 8192 timesteps in 1.0 s; estimate 0.5\n"
+        "t [initial] best path A -> B; end-to-end success 0.512 [0.4, 0.6]\n"
+        "t   edge B -> C: trained 1024 timesteps in 1.0 s; estimate 0.9\n"
+        "t [after step 1] best path A -> B -> C; end-to-end success 0.840 [0.8, 0.9]\n"
+    )
+    assert time_to.reached(log, 0.5) == (0, 0.512, 8192)
+    assert time_to.reached(log, 0.8) == (1, 0.84, 9216)
+    assert time_to.reached(log, 0.9) is None
+    out = tmp_path / "time_to.json"
+    tiny = "--timesteps 2048 --n-eval 20 --max-refinements 1"
+    argv = ["reach9", "--until", "0.0", "--runs", str(tmp_path / "runs"), "--out", str(out)]
+    assert time_to.main([*argv, "--arm", f"a={tiny}", "--arm", f"b={tiny} --hop-keep 0.9"]) == 0
+    rows = {r["arm"]: r for r in json.loads(out.read_text())["rows"]}
+    assert sorted(rows) == ["a", "b"] and rows["b"]["flags"].endswith("--hop-keep 0.9")
+    for name, r in rows.items():  # at this budget no path works: each run goes to its end
+        done = (tmp_path / "runs" / f"{name}-seed0" / "summary.json").exists()
+        assert (r["seconds"] is None and done) or r["success"] >= 0.0
+    with pytest.raises(SystemExit, match="exists"):
+        time_to.main([*argv, "--arm", f"a={tiny}"])
