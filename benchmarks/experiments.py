@@ -158,7 +158,7 @@ def plan(args: argparse.Namespace) -> list[tuple[str, dict[str, Any], dict[str, 
     # a stop is confirmed with as many rollouts as an estimate has
     base["confirm"] = args.n_eval if args.confirm is None else args.confirm
     opts = ("restarts", "stop_at", "unstick", "unstick_steps", "branches", "hop_horizon")
-    for key in (*opts, "hop_stop", "hop_keep", "deterministic"):
+    for key in (*opts, "hop_stop", "hop_keep", "route_first", "deterministic"):
         if getattr(args, key) is not None:
             base[key] = getattr(args, key)
     # where a run's jobs run (its results do not depend on it): --run-workers, not the
@@ -278,6 +278,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--hop-stop", type=float, default=None, help="a hop's early stop (RunConfig)")
     ap.add_argument(
         "--hop-keep", type=float, default=None, help="a confirmed hop kept (RunConfig, 0: off)"
+    )
+    ap.add_argument(
+        "--route-first", type=float, default=None, help="a route first below this (RunConfig)"
     )
     ap.add_argument(
         "--deterministic",

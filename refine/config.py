@@ -155,6 +155,11 @@ class RunConfig:
     warm_start: bool = _opt(
         True, "RouteRefine: a hop starts from the previous hop's policy where that one reaches it"
     )
+    route_first: float = _opt(
+        0.0,
+        "RouteRefine: an edge below this is given a route before the paper's procedures, "
+        "and takes it if its route reaches this (0: the paper's order)",
+    )
     avoid_k: int = _opt(10, "AvoidRefine's tail length k")
     margin: float = _opt(0.5, "grow each hull by this much (sound: intersected with the original)")
     seed: int = _opt(0, "makes the run reproducible")
@@ -191,6 +196,8 @@ class RunConfig:
                 raise _error(f"{key} must be in (0, 1], got {getattr(self, key)}")
         if not 0.0 <= self.hop_stop <= 1.0:
             raise _error(f"hop_stop must be in (0, 1] or 0 (off), got {self.hop_stop}")
+        if not 0.0 <= self.route_first <= 1.0:
+            raise _error(f"route_first must be in [0, 1] (0: off), got {self.route_first}")
         if not 0.0 <= self.hop_keep <= 1.0:
             raise _error(f"hop_keep must be in (0, 1] or 0 (off), got {self.hop_keep}")
 
@@ -232,6 +239,7 @@ class RunConfig:
             params=Params(avoid_k=self.avoid_k, margin=self.margin),
             max_refinements=self.max_refinements,
             retries=self.retries,
+            route_first=self.route_first,
             explore=ExploreConfig(branches=self.branches, hop_horizon=self.hop_horizon),
             seed=self.seed,
         )

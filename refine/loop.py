@@ -8,7 +8,8 @@ states).
 The first candidate whose route reaches ``p`` is accepted; if none does, RouteRefine's
 candidate (waypoints on an explored route, where the environment can start runs at given
 states) is tried too, and the best verified candidate that improves the edge is accepted and
-the log says so.
+the log says so. With ``route_first`` (off by default), an edge far below ``p`` is given
+RouteRefine's candidate before the procedures, and keeps it if its route reaches that bar.
 
 A :class:`RefinementRun` holds the whole state of a run (the certified chain, the current
 learning result, every attempt, the edges tried and their estimates then: an edge is tried
@@ -20,19 +21,19 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterable, Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from envs.edge import EdgeEnvFactory
 from refine.attempts import AcceptedStep, Attempt, Trial
-from refine.explore import ExploreConfig
 from refine.horizons import candidate_horizons, chain_horizons
 from refine.learn import LearnResult, edge_seed
 from refine.learn.measure import measured
 from refine.learn.plan import candidate_switch, chain_switches
+from refine.loopconfig import RefineConfig
 from refine.parallel import Executor, JobFailed, SerialExecutor
 from refine.probe import probed_past_refine
-from refine.procedures import Candidate, CannotRefine, Outcome, Params, candidates
+from refine.procedures import Candidate, CannotRefine, Outcome, candidates
 from refine.protocols import LearnerLike
 from refine.routing import explore_refine
 from refine.scoring import (
@@ -46,36 +47,12 @@ from refine.scoring import (
     versus,
     weak_edges,
 )
-from spectrl.errors import AutoSpecError
 from spectrl.graph import AbstractGraph, EdgeKey
 from verify.export import CertifiedChain
 from verify.witness import StepReport, verify_step
 
 Log = Callable[[str], None]
 _LOG = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class RefineConfig:
-    threshold: float = 0.99
-    params: Params = field(default_factory=Params)
-    max_refinements: int = 10
-    #: rounds in which every weak edge already tried at its estimate is tried once more (its
-    #: candidates trained from new seeds: PPO's outcome on one edge varies with the seed)
-    retries: int = 0
-    verify_timeout_ms: int = 20_000
-    keep_best: bool = True
-    #: RouteRefine's exploration for edges no candidate improves (None: off)
-    explore: ExploreConfig | None = field(default_factory=ExploreConfig)
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if not 0.0 < self.threshold <= 1.0:
-            raise AutoSpecError(f"the threshold p must be in (0, 1], got {self.threshold}")
-        if self.max_refinements < 0:
-            raise AutoSpecError(f"max_refinements must be >= 0, got {self.max_refinements}")
-        if self.retries < 0:
-            raise AutoSpecError(f"retries must be >= 0, got {self.retries}")
 
 
 class RunHooks:
@@ -225,11 +202,19 @@ class RefinementRun:
         return done
 
     def _choose(self, e: EdgeKey) -> Trial | None:
-        """The first verified candidate reaching ``p``, else the best one that improves ``e``."""
+        """The first verified candidate reaching ``p``, else the best one that improves ``e``
+        (an edge below ``route_first``: RouteRefine's first, taken if it reaches that)."""
         best: Trial | None = None
-        g, result = self.graph, self.result
+        g, result, c = self.graph, self.result, self.config
+        # an edge far below p: a route first, which the procedures' cuts rarely beat there
+        early = c.explore is not None and result.rollouts[e].p_hat < c.route_first
+        found = self._explore(e, None) if early else None
+        if found is not None and found.p_after >= c.route_first:
+            found.attempt.accepted = True
+            self.log(f"  accepted route_refine, tried first: {found.candidate.description}")
+            return found
         outs = [no_op(g, o) for o in candidates(g, e, result.rollouts[e], self.config.params)]
-        route = self._route_ahead(e, outs)
+        route = None if early else self._route_ahead(e, outs)
         for trial in self._trials(outs, route):
             if trial.p_after >= self.config.threshold:
                 trial.attempt.accepted = True
@@ -242,7 +227,7 @@ class RefinementRun:
         if self.config.explore is not None:
             # an edge the procedures leave short of p: a multi-room edge at 0.6 is one that
             # waypoints in sight of each other can carry further than any one cut of its target
-            found = self._explore(e, route)
+            found = found if early else self._explore(e, route)
             if found is None and best is None and not any(self.result.rollouts[e].success):
                 found = self._probe(e)  # its runs start where β(v) cannot be reached from
             if found is not None and (best is None or found.p_after > best.p_after):

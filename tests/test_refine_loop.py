@@ -358,3 +358,42 @@ def test_a_step_whose_whole_graph_does_worse_beyond_doubt_is_refused(
             and "0.300 [0.270, 0.330] is below today's 0.800 [0.770, 0.830]" in att.failure
         )
         assert any("refused once its whole graph was learned" in line for line in logs)
+
+
+@pytest.mark.parametrize(
+    ("route_first", "tried", "accepted"),
+    [
+        (0.0, ["reach_refine", "route_refine"], "reach_refine"),  # the paper's order, the best
+        (0.5, ["route_refine"], "route_refine"),  # a route first, and its 0.7 reaches 0.5
+        (0.9, ["route_refine", "reach_refine"], "reach_refine"),  # first, short: then the rest
+    ],
+)
+def test_an_edge_far_below_p_can_be_given_a_route_first(
+    monkeypatch: pytest.MonkeyPatch, route_first: float, tried: list[str], accepted: str
+) -> None:
+    g, e = _graph(), ("START", "GOAL")
+
+    def shrunk(procedure: str, hi: list[float]) -> Candidate:
+        V = {**g.vertices, "GOAL": Region.box([8, 8], hi)}
+        return Candidate(procedure, e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), "x")
+
+    cut, route = shrunk("reach_refine", [9, 10]), shrunk("route_refine", [10, 9])
+    p = {id(g): 0.2, id(cut.graph): 0.95, id(route.graph): 0.7}
+    fake = FakeLearner(lambda graph: FakeResult(graph, {e: FakeRollouts(p[id(graph)])}, e))
+    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [cut])
+    monkeypatch.setattr(loop, "explore_refine", lambda *a, **k: route)
+    cfg = RefineConfig(max_refinements=1, route_first=route_first)
+    run = autospec(g, object(), fake, cfg, lambda s: None)  # type: ignore[arg-type]
+    assert [a.procedure for a in run.attempts] == tried  # a route is made and trained once
+    assert [s.procedure for s in run.steps] == [accepted]
+    with pytest.raises(AutoSpecError, match="route_first"):
+        RefineConfig(route_first=1.5)
+
+
+def test_a_route_first_is_a_run_option_off_by_default() -> None:
+    from refine.config import RunConfig
+
+    assert RunConfig().refine_config().route_first == 0.0  # runs recorded before it: the same
+    assert RunConfig(route_first=0.5).refine_config().route_first == 0.5
+    with pytest.raises(AutoSpecError, match="route_first"):
+        RunConfig(route_first=-0.1)
