@@ -9,7 +9,8 @@ the arm's flags. A run is stopped at the first ``[initial]``/``[after step k]`` 
 ``refinement.log`` whose end-to-end success reaches ``--until`` (it can be resumed), or when it
 ends. Each row: the arm, seed, seconds to the bar (``null`` if never reached), the success and
 step then, the timesteps of the log's ``trained`` lines up to it, and the load averages seen.
-Rows are appended to ``benchmarks/results/time_to.json``.
+A child that exits with an error gets its return code in its row and a warning. Rows are
+appended to ``benchmarks/results/time_to.json``.
 """
 
 from __future__ import annotations
@@ -25,13 +26,17 @@ import time
 from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import experiments
+
 OUT = Path(__file__).parent / "results" / "time_to.json"
 E2E = re.compile(r"\[(initial|after step (\d+))\].*end-to-end success (\d\.\d+)")
 TRAINED = re.compile(r"trained (\d+) timesteps")
 
 
-def reached(log: Path, until: float) -> tuple[int, float, int] | None:
-    """(step, success, timesteps so far) at the first report at or above ``until``."""
+def reached(log: Path, until: float) -> tuple[int, float, int, float] | None:
+    """(step, success, timesteps so far, the line's time) at the first report at or above
+    ``until``."""
     if not log.exists():
         return None
     steps = 0
@@ -39,44 +44,61 @@ def reached(log: Path, until: float) -> tuple[int, float, int] | None:
         if m := TRAINED.search(line):
             steps += int(m.group(1))
         if (m := E2E.search(line)) and float(m.group(3)) >= until:
-            return int(m.group(2) or 0), float(m.group(3)), steps
+            when = time.mktime(time.strptime(line[:19], "%Y-%m-%d %H:%M:%S"))
+            return int(m.group(2) or 0), float(m.group(3)), steps, when
     return None
 
 
+def arm(text: str) -> tuple[str, list[str]]:
+    name, eq, flags = text.partition("=")
+    if not eq or not name:
+        raise argparse.ArgumentTypeError(f'an arm is NAME="FLAGS", got {text!r}')
+    return name, shlex.split(flags)
+
+
 def race(args: argparse.Namespace, seed: int, commit: str) -> list[dict[str, Any]]:
-    procs, t0, loads = {}, time.time(), [os.getloadavg()[0]]
-    for name, flags in args.arm:
-        out = args.runs / f"{name}-seed{seed}"
-        if out.exists():
-            sys.exit(f"error: {out} exists; remove it or pass another --runs")
-        cmd = [sys.executable, "-m", "refine", "run", args.target, "--seed", str(seed)]
-        cmd += ["--workers", "1", "--no-progress", "--quiet", "--out", str(out), *flags]
-        procs[name] = (subprocess.Popen(cmd, stdout=subprocess.DEVNULL), out, flags)
-    rows: dict[str, dict[str, Any]] = {}
-    while len(rows) < len(procs):
-        time.sleep(5)
-        loads.append(os.getloadavg()[0])
-        for name, (proc, out, flags) in procs.items():
-            if name in rows:
-                continue
-            hit = reached(out / "refinement.log", args.until)
-            if hit is None and proc.poll() is None:
-                continue
-            if proc.poll() is None:  # stopped at the bar: the run directory can be resumed
+    """Every arm's run of ``seed`` at once, each stopped at the bar; a row per arm."""
+    outs = {name: args.runs / f"{name}-seed{seed}" for name, _ in args.arm}
+    if taken := [str(o) for o in outs.values() if o.exists()]:
+        sys.exit(f"error: {', '.join(taken)} exists; remove it or pass another --runs")
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    t0, loads, rows = time.time(), [os.getloadavg()[0]], {}
+    try:
+        for name, flags in args.arm:
+            cmd = [sys.executable, "-m", "refine", "run", args.target, "--seed", str(seed)]
+            cmd += ["--workers", "1", "--no-progress", "--quiet", "--out", str(outs[name])]
+            procs[name] = subprocess.Popen([*cmd, *flags], stdout=subprocess.DEVNULL)
+        while len(rows) < len(procs):
+            time.sleep(5)
+            loads.append(os.getloadavg()[0])
+            for name, proc in procs.items():
+                ended = proc.poll() is not None  # read before the log: its last lines are in
+                hit = reached(outs[name] / "refinement.log", args.until)
+                if name in rows or (hit is None and not ended):
+                    continue
+                if not ended:  # stopped at the bar: the run directory can be resumed
+                    proc.terminate()
+                rc = proc.wait()
+                rows[name] = {
+                    "target": args.target,
+                    "seed": seed,
+                    "arm": name,
+                    "flags": " ".join(dict(args.arm)[name]),
+                    "until": args.until,
+                    "seconds": None if hit is None else round(hit[3] - t0, 1),
+                    "step": None if hit is None else hit[0],
+                    "success": None if hit is None else hit[1],
+                    "timesteps": None if hit is None else hit[2],
+                    "returncode": None if not ended else rc,
+                    "commit": commit,
+                }
+                if ended and rc != 0:
+                    print(f"warning: arm {name} exited with {rc}; see {outs[name]}")
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
                 proc.terminate()
-            proc.wait()
-            rows[name] = {
-                "target": args.target,
-                "seed": seed,
-                "arm": name,
-                "flags": " ".join(flags),
-                "until": args.until,
-                "seconds": None if hit is None else round(time.time() - t0, 1),
-                "step": None if hit is None else hit[0],
-                "success": None if hit is None else hit[1],
-                "timesteps": None if hit is None else hit[2],
-                "commit": commit,
-            }
+                proc.wait()
     for row in rows.values():
         row["load_average"] = f"{min(loads):.1f}-{max(loads):.1f}"
     return list(rows.values())
@@ -91,15 +113,16 @@ def main(argv: list[str] | None = None) -> int:
         "--arm",
         action="append",
         required=True,
-        type=lambda s: (s.split("=", 1)[0], shlex.split(s.split("=", 1)[1])),
-        help='NAME="FLAGS", e.g. on="--hop-keep 0.995" (two or more)',
+        type=arm,
+        help='NAME="FLAGS", e.g. on="--hop-keep 0.995" (one or more, names unique)',
     )
     ap.add_argument("--runs", type=Path, default=Path("runs/time_to"))
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-    ).stdout.strip()
+    names = [name for name, _ in args.arm]
+    if len(set(names)) < len(names):
+        ap.error(f"arm names must be unique, got {names}")
+    commit = experiments._commit()
     old = json.loads(args.out.read_text()) if args.out.exists() else {"rows": []}
     for seed in [int(s) for s in args.seeds.split(",")]:
         rows = race(args, seed, commit)

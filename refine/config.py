@@ -28,7 +28,14 @@ BACKENDS = ("process", "ray")
 PLACEMENT = ("workers", "backend", "address")
 #: options added after runs were recorded without them, and the value that reproduces those
 #: runs (a run directory or export that lacks one ran as if it had this)
-LEGACY = {"hop_horizon": 0.0, "hop_stop": 0.0, "retries": 0, "warm_start": False}
+LEGACY = {
+    "hop_horizon": 0.0,
+    "hop_stop": 0.0,
+    "retries": 0,
+    "warm_start": False,
+    "hop_keep": 0.0,
+    "route_first": 0.0,
+}
 
 
 #: the options of the large worlds (random100's plans of 67-95 edges, hundred's of 45): the
@@ -200,6 +207,12 @@ class RunConfig:
             raise _error(f"route_first must be in [0, 1] (0: off), got {self.route_first}")
         if not 0.0 <= self.hop_keep <= 1.0:
             raise _error(f"hop_keep must be in (0, 1] or 0 (off), got {self.hop_keep}")
+        stop = self.hop_stop or self.stop_at
+        if self.hop_keep and (self.hop_keep >= stop or not self.confirm):
+            raise _error(
+                f"hop_keep {self.hop_keep} does nothing with a hop stop of {stop} and "
+                f"confirm {self.confirm}: it needs confirm > 0 and a value below the hop stop"
+            )
 
     def learn_config(self, *, log_dir: str | None = None, progress: bool = False) -> LearnConfig:
         from refine.learn import LearnConfig, Unstick, get_config

@@ -209,7 +209,11 @@ class RefinementRun:
         # an edge far below p: a route first, which the procedures' cuts rarely beat there
         early = c.explore is not None and result.rollouts[e].p_hat < c.route_first
         found = self._explore(e, None) if early else None
-        if found is not None and found.p_after >= c.route_first:
+        if (
+            found is not None
+            and found.p_after >= c.route_first
+            and (c.keep_best or found.p_after >= c.threshold)
+        ):
             found.attempt.accepted = True
             self.log(f"  accepted route_refine, tried first: {found.candidate.description}")
             return found

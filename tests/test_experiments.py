@@ -69,13 +69,13 @@ def test_branch_chain_quick(tmp_path: Path) -> None:
 def test_time_to_races_two_arms_and_stops_each_at_the_bar(tmp_path: Path) -> None:
     log = tmp_path / "refinement.log"
     log.write_text(
-        "t   edge A -> B: trained 8192 timesteps in 1.0 s; estimate 0.5\n"
-        "t [initial] best path A -> B; end-to-end success 0.512 [0.4, 0.6]\n"
-        "t   edge B -> C: trained 1024 timesteps in 1.0 s; estimate 0.9\n"
-        "t [after step 1] best path A -> B -> C; end-to-end success 0.840 [0.8, 0.9]\n"
+        "2026-12-24 08:00:00   edge A -> B: trained 8192 timesteps in 1.0 s; estimate 0.5\n"
+        "2026-12-24 08:00:05 [initial] best path A -> B; end-to-end success 0.512 [0.4, 0.6]\n"
+        "2026-12-24 08:00:07   edge B -> C: trained 1024 timesteps in 1.0 s; estimate 0.9\n"
+        "2026-12-24 08:00:09 [after step 1] best path A -> B -> C; end-to-end success 0.840\n"
     )
-    assert time_to.reached(log, 0.5) == (0, 0.512, 8192)
-    assert time_to.reached(log, 0.8) == (1, 0.84, 9216)
+    assert time_to.reached(log, 0.5)[:3] == (0, 0.512, 8192)  # type: ignore[index]
+    assert time_to.reached(log, 0.8)[:3] == (1, 0.84, 9216)  # type: ignore[index]
     assert time_to.reached(log, 0.9) is None
     out = tmp_path / "time_to.json"
     tiny = "--timesteps 2048 --n-eval 20 --max-refinements 1"
@@ -86,5 +86,12 @@ def test_time_to_races_two_arms_and_stops_each_at_the_bar(tmp_path: Path) -> Non
     for name, r in rows.items():  # at this budget no path works: each run goes to its end
         done = (tmp_path / "runs" / f"{name}-seed0" / "summary.json").exists()
         assert (r["seconds"] is None and done) or r["success"] >= 0.0
+    assert all(r["returncode"] in (None, 0) for r in rows.values())
     with pytest.raises(SystemExit, match="exists"):
         time_to.main([*argv, "--arm", f"a={tiny}"])
+    with pytest.raises(SystemExit):  # argparse: an arm without flags, two arms of one name
+        time_to.main([*argv, "--arm", "a"])
+    with pytest.raises(SystemExit):
+        time_to.main([*argv, "--arm", f"c={tiny}", "--arm", f"c={tiny}"])
+    t = time_to.reached(log, 0.8)
+    assert t is not None and t[3] - time_to.reached(log, 0.5)[3] == 4.0  # type: ignore[index]

@@ -361,15 +361,20 @@ def test_a_step_whose_whole_graph_does_worse_beyond_doubt_is_refused(
 
 
 @pytest.mark.parametrize(
-    ("route_first", "tried", "accepted"),
+    ("route_first", "keep_best", "tried", "accepted"),
     [
-        (0.0, ["reach_refine", "route_refine"], "reach_refine"),  # the paper's order, the best
-        (0.5, ["route_refine"], "route_refine"),  # a route first, and its 0.7 reaches 0.5
-        (0.9, ["route_refine", "reach_refine"], "reach_refine"),  # first, short: then the rest
+        (0.0, True, ["reach_refine", "route_refine"], ["reach_refine"]),  # the paper's order
+        (0.5, True, ["route_refine"], ["route_refine"]),  # a route first; its 0.7 reaches 0.5
+        (0.9, True, ["route_refine", "reach_refine"], ["reach_refine"]),  # short: the rest
+        (0.5, False, ["route_refine", "reach_refine"], []),  # nothing below p is accepted
     ],
 )
 def test_an_edge_far_below_p_can_be_given_a_route_first(
-    monkeypatch: pytest.MonkeyPatch, route_first: float, tried: list[str], accepted: str
+    monkeypatch: pytest.MonkeyPatch,
+    route_first: float,
+    keep_best: bool,
+    tried: list[str],
+    accepted: list[str],
 ) -> None:
     g, e = _graph(), ("START", "GOAL")
 
@@ -382,10 +387,10 @@ def test_an_edge_far_below_p_can_be_given_a_route_first(
     fake = FakeLearner(lambda graph: FakeResult(graph, {e: FakeRollouts(p[id(graph)])}, e))
     monkeypatch.setattr(loop, "candidates", lambda *a, **k: [cut])
     monkeypatch.setattr(loop, "explore_refine", lambda *a, **k: route)
-    cfg = RefineConfig(max_refinements=1, route_first=route_first)
+    cfg = RefineConfig(max_refinements=1, route_first=route_first, keep_best=keep_best)
     run = autospec(g, object(), fake, cfg, lambda s: None)  # type: ignore[arg-type]
     assert [a.procedure for a in run.attempts] == tried  # a route is made and trained once
-    assert [s.procedure for s in run.steps] == [accepted]
+    assert [s.procedure for s in run.steps] == accepted
     with pytest.raises(AutoSpecError, match="route_first"):
         RefineConfig(route_first=1.5)
 
@@ -393,7 +398,8 @@ def test_an_edge_far_below_p_can_be_given_a_route_first(
 def test_a_route_first_is_a_run_option_off_by_default() -> None:
     from refine.config import RunConfig
 
-    assert RunConfig().refine_config().route_first == 0.0  # runs recorded before it: the same
+    assert RunConfig().refine_config().route_first == 0.0
+    assert RunConfig.from_json({"seed": 1}).route_first == 0.0  # a run recorded before it
     assert RunConfig(route_first=0.5).refine_config().route_first == 0.5
     with pytest.raises(AutoSpecError, match="route_first"):
         RunConfig(route_first=-0.1)

@@ -167,10 +167,14 @@ def test_runs_start_warm_by_default_and_older_runs_resume_cold() -> None:
     assert not RunConfig.from_json({"seed": 1}).warm_start  # a run.json from before the option
 
 
-def confirming(captured: dict[str, dict[str, np.ndarray]], confirms: dict[int, int]) -> object:
-    """An ``evaluate`` whose checks all pass (8 of 8) and whose confirmation after ``t``
-    timesteps has ``confirms[t]`` (else 6) successes of 8; the network at each confirmation
-    is kept."""
+def confirming(
+    captured: dict[str, dict[str, np.ndarray]],
+    confirms: dict[int, int],
+    checks: dict[int, float] | None = None,
+) -> object:
+    """An ``evaluate`` whose check after ``t`` timesteps is ``checks[t]`` (all pass, 8 of 8,
+    without ``checks``; else 0.5) and whose confirmation then has ``confirms[t]`` (else 6)
+    successes of 8; the network at each confirmation is kept."""
 
     def evaluate(self: EdgeTrainer, n: int, salt: str) -> Fake:
         if salt.startswith("confirm"):
@@ -178,6 +182,9 @@ def confirming(captured: dict[str, dict[str, np.ndarray]], confirms: dict[int, i
             captured[salt] = params(self)
             k = confirms.get(t, 6)
             return Fake(k / 8, k, 8)
+        if checks is not None and salt.startswith("check"):
+            p = checks.get(int(salt.removeprefix("check")), 0.5)
+            return Fake(p, int(p * 8), 8)
         return Fake(1.0, 8, 8)
 
     return evaluate
@@ -218,9 +225,29 @@ def test_a_hop_confirmed_at_keep_at_stops_at_half_its_budget_with_that_network(
     assert not first.settled and first.timesteps == 1024
 
 
+def test_a_settled_hop_keeps_its_best_confirmation_not_its_best_check(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    captured: dict[str, dict[str, np.ndarray]] = {}
+    s = session(nine, stop_at=0.99, confirm=8, edge_timesteps=2048, hop_keep_at=0.9)
+    # checks of 1.0 after 256 and 512 timesteps (confirmed at 13/16 and 15/16), then 0.5: the
+    # best check is the first (KeepBest restores it), the best confirmation the second
+    checks = {256: 1.0, 512: 1.0}
+    monkeypatch.setattr(EdgeTrainer, "evaluate", confirming(captured, {256: 5, 512: 7}, checks))
+    t = best_of_restarts(EdgeTrainer(s.job(HOP), s.factory), [])
+    assert t.settled and t.timesteps == 1024 and t.best_confirmed() == 15 / 16
+    got, want, other = params(t), captured["confirm512"], captured["confirm256"]
+    assert all(np.array_equal(got[k], want[k]) for k in want)
+    assert not all(np.array_equal(got[k], other[k]) for k in want)
+
+
 def test_keeping_confirmed_hops_is_an_option_off_by_default() -> None:
-    assert RunConfig().learn_config().hop_keep_at is None  # runs recorded before it: the same
+    assert RunConfig().learn_config().hop_keep_at is None
+    assert RunConfig.from_json({"seed": 1}).hop_keep == 0.0  # a run recorded before it
     assert RunConfig(hop_keep=0.995).learn_config().hop_keep_at == 0.995
+    for bad in ({"hop_keep": 0.999}, {"hop_keep": 0.9, "confirm": 0}):  # would do nothing
+        with pytest.raises(AutoSpecError, match="needs confirm > 0 and a value below"):
+            RunConfig(**bad)  # type: ignore[arg-type]
     with pytest.raises(AutoSpecError, match="hop_keep"):
         RunConfig(hop_keep=1.5)
     with pytest.raises(LearnError, match="hop_keep_at must be in"):

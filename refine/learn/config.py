@@ -47,9 +47,9 @@ class LearnConfig:
       (:data:`~refine.learn.callbacks.KEEP_SHARE`), a confirmation that pooled to at least
       this stops it with the network it confirmed, and a warm start whose bet reached it is
       kept rather than trained again (``None``: never; needs ``confirm`` > 0; at or above
-      the stop it changes nothing). A hop's stop
-      asks for about two failures in a thousand; most warm starts that missed it were
-      confirmed at 0.995 or more, and the retrain from scratch cost 50-80k timesteps more.
+      the stop it changes nothing). A hop's stop asks for about two failures in a thousand;
+      in most warm starts that missed it the last check was at 0.990 or more, and the
+      retrain from scratch cost 50-80k timesteps more (docs/DESIGN.md §7e).
     * ``restarts``: an edge whose best check reached its target but not ``stop_at`` is
       trained again from another seed, at most this many times; the best attempt is kept.
     * ``keep_best``: when an edge stops below its best check estimate (patience, budget),
@@ -132,9 +132,10 @@ class LearnConfig:
     def for_hop(self) -> LearnConfig:
         """What a hop (an edge with a horizon of its own) trains with."""
         stop = self.stop_at if self.hop_stop_at is None else self.hop_stop_at
-        if (stop, self.hop_keep_at) == (self.stop_at, self.keep_at):
+        keep = self.keep_at if self.hop_keep_at is None else self.hop_keep_at
+        if (stop, keep) == (self.stop_at, self.keep_at):
             return self
-        return self.replace(stop_at=stop, keep_at=self.hop_keep_at)
+        return self.replace(stop_at=stop, keep_at=keep)
 
     def to_json(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

@@ -127,8 +127,9 @@ class EdgeTrainer:
         self.eval_steps += other.eval_steps
 
     def note_confirmed(self, pooled: float) -> None:
-        """Remember the network at a confirmation, if it is the best one so far."""
-        if pooled > self.best_confirmed():
+        """Remember the network at a confirmation, if it is the best one so far (only where
+        ``keep_at`` may ask for it)."""
+        if self.job.config.keep_at is not None and pooled > self.best_confirmed():
             sd = self.policy.model.policy.state_dict()
             self.confirmed = (pooled, {k: v.detach().clone() for k, v in sd.items()})
 
