@@ -552,3 +552,46 @@ def test_a_scoped_learn_call_in_a_worker_leaves_out_what_it_would_leave_out_here
     assert set(here.rollouts) == set(there.rollouts) == {("S", "A"), ("A", "T")}
     for e, ro in here.rollouts.items():
         assert (ro.success == there.rollouts[e].success).all(), e
+
+
+@pytest.mark.parametrize(("route_first", "want"), [(0.5, ["route"]), (0.9, ["route", "other"])])
+def test_a_route_first_is_made_once_with_or_without_workers(
+    monkeypatch: pytest.MonkeyPatch, route_first: float, want: list[str]
+) -> None:
+    """An edge below ``route_first`` gets its route before the other candidates, with workers
+    too: it is made and trained once (not also ahead), and the attempts are the serial run's."""
+    import numpy as np
+
+    g, e = _graph(), ("START", "GOAL")
+
+    def cand(hi: float, name: str, proc: str) -> Candidate:
+        V = dict(g.vertices, GOAL=Region.box([8, 8], [hi, 10]))
+        return Candidate(proc, e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), name)
+
+    other, route = cand(9.0, "other", "or_refine"), cand(9.5, "route", "route_refine")
+    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [other])
+    made: list[int] = []
+    monkeypatch.setattr(loop, "explore_refine", lambda *a, **k: made.append(1) or route)
+
+    def outcome(graph: Any) -> FakeResult:
+        p = 0.0 if graph is g else 0.7 if graph is other.graph else 0.6
+        ro = FakeRollouts(p, (np.zeros((2, 2)),), np.zeros(1, bool))
+        return FakeResult(graph, {e: ro}, ("START", "GOAL"))
+
+    def run(executor: Executor | None) -> list[str]:
+        learner = JobLearner(outcome)
+        chain, initial = CertifiedChain(g), learner.learn(g, None)
+        config = RefineConfig(max_refinements=1, route_first=route_first)
+        r = RefinementRun(
+            None,  # type: ignore[arg-type]
+            learner,
+            config,
+            chain,
+            initial,
+            log=lambda s: None,
+            executor=executor,
+        ).run()
+        return [a.description for a in r.attempts]
+
+    assert run(None) == want and made == [1]
+    assert run(InProcess(2)) == want and made == [1, 1]  # not made ahead as well
