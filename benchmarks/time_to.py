@@ -71,10 +71,13 @@ def race(args: argparse.Namespace, seed: int, commit: str) -> list[dict[str, Any
         while len(rows) < len(procs):
             time.sleep(5)
             loads.append(os.getloadavg()[0])
-            for name, proc in procs.items():
+            for name, flags in args.arm:
+                if name in rows:
+                    continue
+                proc = procs[name]
                 ended = proc.poll() is not None  # read before the log: its last lines are in
                 hit = reached(outs[name] / "refinement.log", args.until)
-                if name in rows or (hit is None and not ended):
+                if hit is None and not ended:
                     continue
                 if not ended:  # stopped at the bar: the run directory can be resumed
                     proc.terminate()
@@ -83,7 +86,7 @@ def race(args: argparse.Namespace, seed: int, commit: str) -> list[dict[str, Any
                     "target": args.target,
                     "seed": seed,
                     "arm": name,
-                    "flags": " ".join(dict(args.arm)[name]),
+                    "flags": " ".join(flags),
                     "until": args.until,
                     "seconds": None if hit is None else round(hit[3] - t0, 1),
                     "step": None if hit is None else hit[0],

@@ -30,6 +30,7 @@ from refine.parallel import (
     run_job,
 )
 from refine.procedures import Candidate
+from spectrl.graph import AbstractGraph
 from spectrl.regions import Region
 from verify.export import CertifiedChain
 
@@ -382,6 +383,31 @@ def _cmdline(pid: int) -> bytes:
         return b""
 
 
+def _one_step(
+    g: AbstractGraph, outcome: Any, executor: Executor | None, **config: Any
+) -> RefinementRun:
+    """One refinement step of ``g`` by a :class:`JobLearner` of ``outcome`` (``executor``:
+    where its candidates train; None: here, one after another)."""
+    learner = JobLearner(outcome)
+    chain, initial = CertifiedChain(g), learner.learn(g, None)
+    return RefinementRun(
+        None,  # type: ignore[arg-type]
+        learner,
+        RefineConfig(max_refinements=1, **config),
+        chain,
+        initial,
+        log=lambda s: None,
+        executor=executor,
+    ).run()
+
+
+def _shrunk(g: AbstractGraph, hi: float, name: str, proc: str) -> Candidate:
+    """A candidate of ``proc`` whose GOAL is cut to x <= ``hi``."""
+    V = dict(g.vertices, GOAL=Region.box([8, 8], [hi, 10]))
+    e = ("START", "GOAL")
+    return Candidate(proc, e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), name)
+
+
 @pytest.mark.parametrize(
     ("p_other", "want"),
     [
@@ -399,13 +425,8 @@ def test_a_route_trained_ahead_is_used_exactly_when_the_serial_run_would_use_it(
     import numpy as np
 
     g, e = _graph(), ("START", "GOAL")
-
-    def cand(hi: float, name: str, proc: str) -> Candidate:
-        V = dict(g.vertices, GOAL=Region.box([8, 8], [hi, 10]))
-        return Candidate(proc, e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), name)
-
-    other = cand(9.0, "other", "or_refine")
-    route = cand(9.5, "route", "route_refine")
+    other = _shrunk(g, 9.0, "other", "or_refine")
+    route = _shrunk(g, 9.5, "route", "route_refine")
     monkeypatch.setattr(loop, "candidates", lambda *a, **k: [other])
     made: list[int] = []
 
@@ -421,18 +442,7 @@ def test_a_route_trained_ahead_is_used_exactly_when_the_serial_run_would_use_it(
         return FakeResult(graph, {e: ro}, ("START", "GOAL"))
 
     def run(executor: Executor | None) -> RefinementRun:
-        learner = JobLearner(outcome)
-        chain, initial = CertifiedChain(g), learner.learn(g, None)
-        config = RefineConfig(max_refinements=1)
-        return RefinementRun(
-            None,  # type: ignore[arg-type]
-            learner,
-            config,
-            chain,
-            initial,
-            log=lambda s: None,
-            executor=executor,
-        ).run()
+        return _one_step(g, outcome, executor)
 
     def rows(r: RefinementRun) -> list[tuple[str, bool, float | None]]:
         return [(a.description, a.accepted, a.p_after) for a in r.attempts]
@@ -474,7 +484,6 @@ def test_the_hops_of_parallel_chains_train_at_once_with_the_serial_results(
     from refine.learn import get_learner
     from refine.learn.plan import Switch
     from refine.learn.session import Session
-    from spectrl.graph import AbstractGraph
 
     U = Region.universe(2)
     src = Region(2, Region.box([1, 1], [2, 2]).pieces + Region.box([6, 1], [7, 2]).pieces)
@@ -531,7 +540,6 @@ def test_a_scoped_learn_call_in_a_worker_leaves_out_what_it_would_leave_out_here
 
     import envs
     from refine.learn import get_learner
-    from spectrl.graph import AbstractGraph
 
     U = Region.universe(2)
     V = {
@@ -563,12 +571,7 @@ def test_a_route_first_is_made_once_with_or_without_workers(
     import numpy as np
 
     g, e = _graph(), ("START", "GOAL")
-
-    def cand(hi: float, name: str, proc: str) -> Candidate:
-        V = dict(g.vertices, GOAL=Region.box([8, 8], [hi, 10]))
-        return Candidate(proc, e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), name)
-
-    other, route = cand(9.0, "other", "or_refine"), cand(9.5, "route", "route_refine")
+    other, route = _shrunk(g, 9.0, "other", "or_refine"), _shrunk(g, 9.5, "route", "route_refine")
     monkeypatch.setattr(loop, "candidates", lambda *a, **k: [other])
     made: list[int] = []
     monkeypatch.setattr(loop, "explore_refine", lambda *a, **k: made.append(1) or route)
@@ -579,18 +582,7 @@ def test_a_route_first_is_made_once_with_or_without_workers(
         return FakeResult(graph, {e: ro}, ("START", "GOAL"))
 
     def run(executor: Executor | None) -> list[str]:
-        learner = JobLearner(outcome)
-        chain, initial = CertifiedChain(g), learner.learn(g, None)
-        config = RefineConfig(max_refinements=1, route_first=route_first)
-        r = RefinementRun(
-            None,  # type: ignore[arg-type]
-            learner,
-            config,
-            chain,
-            initial,
-            log=lambda s: None,
-            executor=executor,
-        ).run()
+        r = _one_step(g, outcome, executor, route_first=route_first)
         return [a.description for a in r.attempts]
 
     assert run(None) == want and made == [1]
