@@ -5,12 +5,13 @@
 
 For each seed every arm's run starts at once (one process each, ``--workers 1``: a machine of
 two cores runs two arms without oversubscribing), from the scenario's recommended options plus
-the arm's flags. A run is stopped at the first ``[initial]``/``[after step k]`` line of its
-``refinement.log`` whose end-to-end success reaches ``--until`` (it can be resumed), or when it
-ends. Each row: the arm, seed, seconds to the bar (``null`` if never reached), the success and
-step then, the timesteps of the log's ``trained`` lines up to it, and the load averages seen.
-A child that exits with an error gets its return code in its row and a warning. Rows are
-appended to ``benchmarks/results/time_to.json``.
+the arm's flags and ``--until``: a run ends at the first ``[initial]``/``[after step k]``
+report whose measured end-to-end success reaches the bar (resumed with a higher one, it carries
+on), or where it would have ended without one. Each row: the arm, seed, seconds to the bar
+(``null`` if never reached), the success and step then, the timesteps of the log's
+``trained`` lines up to it, the run's return code and the load averages seen (a child that
+exits with an error gets a warning too). Rows are appended to
+``benchmarks/results/time_to.json``.
 """
 
 from __future__ import annotations
@@ -67,21 +68,15 @@ def race(args: argparse.Namespace, seed: int, commit: str) -> list[dict[str, Any
         for name, flags in args.arm:
             cmd = [sys.executable, "-m", "refine", "run", args.target, "--seed", str(seed)]
             cmd += ["--workers", "1", "--no-progress", "--quiet", "--out", str(outs[name])]
+            cmd += ["--until", str(args.until)]
             procs[name] = subprocess.Popen([*cmd, *flags], stdout=subprocess.DEVNULL)
         while len(rows) < len(procs):
             time.sleep(5)
             loads.append(os.getloadavg()[0])
             for name, flags in args.arm:
-                if name in rows:
+                if name in rows or (rc := procs[name].poll()) is None:
                     continue
-                proc = procs[name]
-                ended = proc.poll() is not None  # read before the log: its last lines are in
                 hit = reached(outs[name] / "refinement.log", args.until)
-                if hit is None and not ended:
-                    continue
-                if not ended:  # stopped at the bar: the run directory can be resumed
-                    proc.terminate()
-                rc = proc.wait()
                 rows[name] = {
                     "target": args.target,
                     "seed": seed,
@@ -92,10 +87,10 @@ def race(args: argparse.Namespace, seed: int, commit: str) -> list[dict[str, Any
                     "step": None if hit is None else hit[0],
                     "success": None if hit is None else hit[1],
                     "timesteps": None if hit is None else hit[2],
-                    "returncode": None if not ended else rc,
+                    "returncode": rc,
                     "commit": commit,
                 }
-                if ended and rc != 0:
+                if rc != 0:
                     print(f"warning: arm {name} exited with {rc}; see {outs[name]}")
     finally:
         for proc in procs.values():

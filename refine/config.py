@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # the CLI builds its options from this module: --verify runs 
 DEFAULT_SCENARIO = "reach9"
 #: options a resumed run may change (the numbers of the steps already taken do not depend on
 #: them); every other option is the run's own and a different value is refused
-RESUMABLE = ("max_refinements", "threads", "workers", "backend", "address")
+RESUMABLE = ("max_refinements", "until", "threads", "workers", "backend", "address")
 LEARNERS = ("dirl", "lsts")
 #: where independent jobs run (refine.parallel)
 BACKENDS = ("process", "ray")
@@ -136,6 +136,7 @@ class RunConfig:
     n_eval: int = _opt(300, "rollouts per edge estimate and end-to-end evaluation (paper: 1000)")
     ppo: str = _opt("fast", "PPO configuration: 'fast' (batched) or 'paper'")
     max_refinements: int = _opt(5, "most refinement steps to accept")
+    until: float = _opt(0.0, "stop once the measured end-to-end success reaches this (0: never)")
     shaping: str = _opt("center", "edge reward: progress to the target's centre, or to the region")
     deterministic: bool = _opt(False, "evaluate with deterministic actions (off: sampled)")
     unstick: int = _opt(0, "random actions once a run's state stays this many steps (0: off)")
@@ -205,6 +206,8 @@ class RunConfig:
             raise _error(f"hop_stop must be in (0, 1] or 0 (off), got {self.hop_stop}")
         if not 0.0 <= self.route_first <= 1.0:
             raise _error(f"route_first must be in [0, 1] (0: off), got {self.route_first}")
+        if not 0.0 <= self.until <= 1.0:
+            raise _error(f"until must be in [0, 1] (0: never), got {self.until}")
         if not 0.0 <= self.hop_keep <= 1.0:
             raise _error(f"hop_keep must be in (0, 1] or 0 (off), got {self.hop_keep}")
         stop = self.hop_stop or self.stop_at
@@ -253,6 +256,7 @@ class RunConfig:
             max_refinements=self.max_refinements,
             retries=self.retries,
             route_first=self.route_first,
+            until=self.until,
             explore=ExploreConfig(branches=self.branches, hop_horizon=self.hop_horizon),
             seed=self.seed,
         )

@@ -67,8 +67,9 @@ class RunHooks:
 
 class RefinementRun:
     """The state of one refinement run: the certified chain, the current learning result, every
-    attempt and the edges tried. :meth:`run` refines until no weak edge is left or
-    ``max_refinements`` steps are accepted; ``stop_reason`` says which."""
+    attempt and the edges tried. :meth:`run` refines until no weak edge is left,
+    ``max_refinements`` steps are accepted or the end-to-end success reaches ``until``;
+    ``stop_reason`` says which."""
 
     def __init__(
         self,
@@ -113,6 +114,9 @@ class RefinementRun:
         first = "resumed" if self.resumed or self.chain.steps else "initial"
         report(self.log, first, self.result)
         while True:
+            if reached := self._reached():
+                self.stop_reason = reached
+                break
             if len(self.chain.steps) >= self.config.max_refinements:
                 self.stop_reason = f"reached --max-refinements = {self.config.max_refinements}"
                 break
@@ -128,6 +132,14 @@ class RefinementRun:
             self.refine(weak[0])
         self.log(self.stop_reason)
         return self
+
+    def _reached(self) -> str:
+        """Why the run stops at ``until`` ('' if it does not): the measured end-to-end
+        success, not the product of edge estimates, is the bar."""
+        until, r = self.config.until, self.result
+        if not until or not r.best_path or r.end_to_end_p < until:
+            return ""
+        return f"end-to-end success {r.end_to_end_p:.3f} reached --until {until}"
 
     def _retry(self) -> bool:
         """Begin a retry round if one is left and an edge of the best plan is below ``p``:

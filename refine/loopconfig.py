@@ -25,6 +25,9 @@ class RefineConfig:
     #: procedures, and takes it if its route reaches this (0: the paper's order, RouteRefine
     #: only where no procedure reaches ``threshold``; docs/DESIGN.md §7h)
     route_first: float = 0.0
+    #: stop once the measured end-to-end success reaches this (0: never; the steps taken do
+    #: not depend on it, so a stopped run resumed with a higher bar carries on as one run)
+    until: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -36,3 +39,5 @@ class RefineConfig:
             raise AutoSpecError(f"retries must be >= 0, got {self.retries}")
         if not 0.0 <= self.route_first <= 1.0:
             raise AutoSpecError(f"route_first must be in [0, 1], got {self.route_first}")
+        if not 0.0 <= self.until <= 1.0:
+            raise AutoSpecError(f"until must be in [0, 1] (0: never), got {self.until}")

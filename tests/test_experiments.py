@@ -83,10 +83,9 @@ def test_time_to_races_two_arms_and_stops_each_at_the_bar(tmp_path: Path) -> Non
     assert time_to.main([*argv, "--arm", f"a={tiny}", "--arm", f"b={tiny} --hop-keep 0.9"]) == 0
     rows = {r["arm"]: r for r in json.loads(out.read_text())["rows"]}
     assert sorted(rows) == ["a", "b"] and rows["b"]["flags"].endswith("--hop-keep 0.9")
-    for name, r in rows.items():  # at this budget no path works: each run goes to its end
-        done = (tmp_path / "runs" / f"{name}-seed0" / "summary.json").exists()
-        assert (r["seconds"] is None and done) or r["success"] >= 0.0
-    assert all(r["returncode"] in (None, 0) for r in rows.values())
+    for name, r in rows.items():  # each run ends by itself (at the bar or its own end)
+        assert (tmp_path / "runs" / f"{name}-seed0" / "summary.json").exists()
+        assert r["returncode"] == 0 and (r["seconds"] is None or r["success"] >= 0.0)
     with pytest.raises(SystemExit, match="exists"):
         time_to.main([*argv, "--arm", f"a={tiny}"])
     with pytest.raises(SystemExit):  # argparse: an arm without flags, two arms of one name

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import refine.loop as loop
+from refine.config import RunConfig
 from refine.horizons import chain_horizons
 from refine.learn.plan import Plan, Switch
 from refine.loop import RefineConfig, autospec
@@ -317,6 +318,40 @@ def test_a_retry_round_tries_every_weak_edge_again_from_new_seeds(
     assert out.stop_reason.endswith(
         "each was tried at its current estimate (after 1 retry round(s))"
     )
+
+
+@pytest.mark.parametrize(("coarse", "steps"), [(0.85, 0), (0.5, 1)])
+def test_a_run_stops_once_its_measured_end_to_end_success_reaches_until(
+    monkeypatch: pytest.MonkeyPatch, coarse: float, steps: int
+) -> None:
+    g = _graph()
+    e = ("START", "GOAL")
+    V = dict(g.vertices)
+    V["GOAL"] = Region.box([8, 8], [9, 10])
+    cand = Candidate(
+        "reach_refine", e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), "a smaller goal"
+    )
+    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [cand])
+    # the product stays below the bar: the measured end-to-end success is what counts
+    outcomes = iter([coarse, 0.9, 0.95])
+    fake = FakeLearner(lambda graph: None)
+
+    def outcome(graph: AbstractGraph) -> FakeResult:
+        q = next(outcomes)
+        return FakeResult(graph, {e: FakeRollouts(q)}, e, product=0.1, end_to_end_p=q)
+
+    fake.outcome = outcome
+    cfg = RefineConfig(max_refinements=3, until=0.8, explore=None)
+    out = autospec(g, object(), fake, cfg, lambda s: None)  # type: ignore[arg-type]
+    assert len(out.chain.steps) == steps and len(fake.calls) == 1 + steps
+    want = 0.85 if steps == 0 else 0.9
+    assert out.stop_reason == f"end-to-end success {want:.3f} reached --until 0.8"
+
+
+def test_until_is_a_success_probability() -> None:
+    with pytest.raises(AutoSpecError, match=r"until must be in \[0, 1\] \(0: never\), got 1.5"):
+        RefineConfig(until=1.5)
+    assert RunConfig(until=0.8).refine_config().until == 0.8
 
 
 def test_retries_are_counted_in_a_run_and_never_below_zero() -> None:

@@ -256,9 +256,11 @@ def test_resume_refuses_changed_options_and_bad_directories(
     assert "already holds a run" in capsys.readouterr().err
     # --max-refinements may change: the log names it, run.json records it; a finished run
     # resumed re-evaluates its policies to the checkpoint's numbers and stops
-    assert main(["run", "--out", str(out), "--resume", "--max-refinements", "0", *quiet]) == 0
+    again = ["--max-refinements", "0", "--until", "0.9"]  # a stop condition: resumable too
+    assert main(["run", "--out", str(out), "--resume", *again, *quiet]) == 0
     log = (out / "refinement.log").read_text()
     assert "resuming with --max-refinements 0 (the run started with 1)" in log
+    assert "resuming with --until 0.9 (the run started with 0.0)" in log
     assert "[resumed]" in log and "re-evaluation gives" not in log
     assert json.loads((out / "run.json").read_text())["options"]["max_refinements"] == 0
     assert _strip(json.loads((out / "summary.json").read_text())["history"]) == _strip(
