@@ -179,6 +179,18 @@ def test_kill_9_at_a_random_instant_then_resume_gives_the_same_run(
     assert not list(out.rglob(".*.tmp"))
 
 
+def test_a_run_stopped_at_until_resumed_without_it_is_the_run_without_it(
+    reference: tuple[Path, float], tmp_path: Path
+) -> None:
+    out, quiet = tmp_path / "bar", ["--quiet", "--no-progress"]
+    assert main([*ARGS, "--out", str(out), "--until", "0.1", *quiet]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stop_reason"] == "end-to-end success 0.125 reached --until 0.1"
+    assert summary["refinements_accepted"] == 0 and summary["options"]["until"] == 0.1
+    assert main(["run", "--out", str(out), "--resume", "--until", "0", *quiet]) == 0
+    _same_run(reference[0], out)
+
+
 def test_ctrl_c_after_the_coarse_edge_then_resume_retrains_nothing_done(
     reference: tuple[Path, float],
     tmp_path: Path,
