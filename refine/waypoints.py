@@ -71,7 +71,9 @@ class Sight:
 
     def look(self, X: FloatArray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`inside` and :meth:`clearance` of ``X`` at once (one cell lookup)."""
-        idx = np.floor((np.asarray(X, np.float64) - self.lo) / self.fine).astype(np.int64)
+        idx = np.asarray(X, np.float64) - self.lo  # a new array: the rest is done in place
+        idx /= self.fine
+        idx = np.floor(idx, out=idx).astype(np.int64)
         grid = _dense(self)
         if grid is None:
             cells = np.array([self._cell(tuple(r)) for r in idx.tolist()], dtype=bool)
@@ -97,10 +99,12 @@ class _Grid:
     clear: np.ndarray
 
     def lookup(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        shape = np.array(self.closed.shape, dtype=np.int64)
-        step = np.ones_like(shape)  # a C-ordered array's element strides
-        step[:-1] = np.cumprod(shape[::-1])[::-1][1:]
-        flat = np.clip(idx - self.base, 0, shape - 1) @ step
+        flat = np.zeros(len(idx), dtype=np.int64)  # the C-ordered index, coordinate by coordinate
+        for d, size in enumerate(self.closed.shape):
+            c = idx[:, d] - self.base[d]
+            np.clip(c, 0, size - 1, out=c)
+            flat *= size
+            flat += c
         return self.closed.ravel()[flat], self.clear.ravel()[flat]
 
 
@@ -170,18 +174,26 @@ def seen_boxes(
         return [(none, none.copy()) for _ in boxes]
     src = np.repeat(sources, len(targets), axis=0)
     dst = np.tile(targets, (len(sources), 1))
-    n = np.ceil(np.linalg.norm(dst - src, axis=1) / sight.step).astype(np.int64) + 1
+    d = dst - src
+    length = np.linalg.norm(d, axis=1)
+    n = np.ceil(length / sight.step).astype(np.int64) + 1
     line = np.repeat(np.arange(len(src)), n)
     frac = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
-    frac = frac / np.maximum(np.repeat(n, n) - 1, 1)
-    pts = src[line] + frac[:, None] * (dst - src)[line]
+    frac = frac / np.repeat(np.maximum(n - 1, 1), n)
+    # np.repeat is the gather src[line] (the same numbers), without its index lookups
+    pts = np.repeat(src, n, axis=0) + frac[:, None] * np.repeat(d, n, axis=0)
     inside, clear = sight.look(pts)
     roomy0 = clear >= CLEAR
-    tight = np.flatnonzero(~roomy0)  # only there does the distance from the source matter
+    # the distance from the source matters only at explored points that are tight (an
+    # unexplored one spoils its line, or lies where its run has ended, either way), and only
+    # near the source: far past CLEAR fine cells from it, a point stays tight
+    tight = np.flatnonzero(inside & ~roomy0)
+    far = frac[tight] * length[line[tight]] > (CLEAR + 1e-6) * float(np.max(sight.fine))
+    tight = tight[~far]
     roomy0[tight] = np.linalg.norm((pts[tight] - src[line[tight]]) / sight.fine, axis=1) < CLEAR
     # only a point that is unexplored or tight can spoil its line, unless its run has ended
     bad = np.flatnonzero(~(inside & roomy0))
-    ends = _Ends(pts[bad], line[bad], dst, len(sources), goal)
+    ends = _Ends(pts[bad], line[bad], dst, len(targets), goal)
     shape = (len(sources), len(targets))
     out = []
     for box in boxes:
@@ -197,18 +209,29 @@ class _Ends:
     target's box, or for a NaN box row in ``goal`` (asked once per set of such points)."""
 
     def __init__(
-        self, pts: FloatArray, line: np.ndarray, dst: FloatArray, n_src: int, goal: Goal | None
+        self, pts: FloatArray, line: np.ndarray, dst: FloatArray, n_dst: int, goal: Goal | None
     ) -> None:
-        self.pts, self.line, self.dst, self.n_src, self.goal = pts, line, dst, n_src, goal
+        self.pts, self.goal = pts, goal
+        self.target = line % n_dst  # lines run from each source to every target in turn
+        self.gap = np.abs(pts - dst[line])
         self.asked: tuple[bytes, np.ndarray] | None = None
 
     def inside(self, box: FloatArray | None) -> np.ndarray:
-        pts, line = self.pts, self.line
+        pts = self.pts
         if box is None:
             return np.zeros(len(pts), dtype=bool)
-        hb = np.tile(np.asarray(box, np.float64), (self.n_src, 1))[line]
-        end = np.isnan(hb[:, 0])
-        done = ~end & np.all(np.abs(pts - self.dst[line]) <= np.nan_to_num(hb), axis=1)
+        box = np.asarray(box, np.float64)
+        ended = np.isnan(box[:, 0])
+        end = ended[self.target]
+        done = ~end
+        rows = box[~ended]
+        if len(rows) and (rows == rows[0]).all():  # one box for every target (plan's boxes)
+            for k in range(pts.shape[1]):
+                done &= self.gap[:, k] <= rows[0, k]
+        else:
+            half = np.nan_to_num(box)[self.target]
+            for k in range(pts.shape[1]):
+                done &= self.gap[:, k] <= half[:, k]
         if self.goal is not None and end.any():
             key = end.tobytes()
             if self.asked is None or self.asked[0] != key:

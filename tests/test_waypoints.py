@@ -162,7 +162,8 @@ def test_lines_are_seen_as_the_line_by_line_rule_says() -> None:
             ]
         )  # type: ignore[misc]
         sources, targets = rng.uniform(-1, 13, (5, 2)), rng.uniform(-1, 13, (7, 2))
-        boxes = [np.full((7, 2), z) for z in (0.5, 1.5)]
+        # one box for every target (as plan asks) and one of each target's own
+        boxes = [np.full((7, 2), z) for z in (0.5, 1.5)] + [rng.uniform(0.2, 1.5, (7, 2))]
         for b in boxes:
             b[-1] = np.nan  # the last target's runs end in the goal region
 
