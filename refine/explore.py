@@ -84,8 +84,8 @@ class Archive:
         return out
 
     def visit(self, X: FloatArray) -> None:
-        idx = np.unique(np.floor((X - self.lo) / self.fine).astype(np.int64), axis=0)
-        self.seen.update(tuple(r) for r in idx.tolist())
+        idx = np.floor((X - self.lo) / self.fine).astype(np.int64)
+        self.seen.update(map(tuple, idx.tolist()))  # a set: repeats need no np.unique first
 
     def sight(self) -> Sight:
         return Sight(frozenset(self.seen), self.lo, self.fine)
