@@ -65,9 +65,11 @@ class RoomsVecEnv(EdgeVecEnv):
         self.target_source = check_point_source("target", target, n)
         self.states: FloatArray = np.tile(np.asarray(layout.start_point, np.float64), (n, 1))
         self.targets: FloatArray = np.tile(np.asarray(layout.target_point, np.float64), (n, 1))
-        # made when first drawn from: a seeded env replaces them all at its first reset, and an
-        # evaluation's thousand envs drew a thousand generators from OS entropy for nothing
+        # made when first drawn from, from the seed a reset gave (if any): a seeded env
+        # replaces them all at its first reset, and an evaluation's or an exploration round's
+        # envs start at given states, so their generators were made for nothing
         self._rngs: list[np.random.Generator | None] = [None] * n
+        self._seeded: list[int | None] = [None] * n
         horizon = layout.horizon if max_episode_steps is None else max_episode_steps
         super().__init__(
             n, observation_space(layout), action_space(), task=task, max_episode_steps=horizon
@@ -110,7 +112,7 @@ class RoomsVecEnv(EdgeVecEnv):
             if unknown:
                 raise EnvError(f"unknown reset options {sorted(unknown)}")
             if seed is not None:
-                self._rngs[k] = seeding.np_random(seed)[0]
+                self._rngs[k], self._seeded[k] = None, seed
         states = self._draw("start", self.start_source, idx, options, "state")
         check_all_free(self.layout, states, "start state")
         targets = self._draw("target", self.target_source, idx, options, "target")
@@ -128,7 +130,7 @@ class RoomsVecEnv(EdgeVecEnv):
         drawn = [i for i, o in enumerate(options) if key not in o]
         default = self.layout.start_point if key == "state" else self.layout.target_point
         out = np.empty((len(idx), 2), dtype=np.float64)
-        rngs = [self._rng(idx[i]) for i in drawn]
+        rngs = [self._rng(idx[i]) for i in drawn] if callable(src) else []  # else unused
         if drawn:
             out[drawn] = draw_points(name, src, rngs, [idx[i] for i in drawn], default)
         for i in given:
@@ -156,7 +158,8 @@ class RoomsVecEnv(EdgeVecEnv):
     def _rng(self, k: int) -> np.random.Generator:
         rng = self._rngs[k]
         if rng is None:
-            rng = self._rngs[k] = seeding.np_random(None)[0]
+            rng = self._rngs[k] = seeding.np_random(self._seeded[k])[0]
+            self._seeded[k] = None
         return rng
 
     # -- SB3 plumbing -----------------------------------------------------------------------
