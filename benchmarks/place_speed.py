@@ -109,13 +109,15 @@ def main(argv: list[str] | None = None) -> int:
     for layout, edge in CASES:
         case = _case(layout, edge)
         times: dict[str, list[float]] = {"old": [], "new": []}
-        for _ in range(args.repeats):
+        for r in range(args.repeats):
             out = {}
-            for name, mod in (("old", old), ("new", new)):
+            arms = [("old", old), ("new", new)]
+            for name, mod in arms if r % 2 == 0 else arms[::-1]:  # who goes first alternates
                 t = time.perf_counter()
                 out[name] = _place(mod, *case)
                 times[name].append(time.perf_counter() - t)
-            assert out["old"] == out["new"], f"layout {layout} {edge}: the waypoints differ"
+            if out["old"] != out["new"]:
+                raise SystemExit(f"layout {layout} {edge}: the two arms' waypoints differ")
             loads.append(os.getloadavg()[0])
         med = {k: statistics.median(v) for k, v in times.items()}
         rows.append(
@@ -129,9 +131,16 @@ def main(argv: list[str] | None = None) -> int:
             }
         )
         print(f"layout {layout} {edge}: {med['old']:.2f} s -> {med['new']:.2f} s", flush=True)
+    head = subprocess.run(
+        ["git", "-C", str(ROOT), "describe", "--always", "--dirty"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     doc = {
         "benchmark": "place_speed",
         "base": base,
+        "new": head,
         "repeats": args.repeats,
         "rows": rows,
         "load_average": f"{min(loads):.1f}-{max(loads):.1f}",

@@ -35,26 +35,51 @@ E2E = re.compile(r"\[(initial|after step (\d+))\].*end-to-end success (\d\.\d+)"
 TRAINED = re.compile(r"trained (\d+) timesteps")
 
 
-def reached(log: Path, until: float) -> tuple[int, float, int, float] | None:
-    """(step, success, timesteps so far, the line's time) at the first report at or above
-    ``until``."""
-    if not log.exists():
-        return None
+def reports(log: Path) -> list[tuple[int, float, int, float]]:
+    """(step, success, timesteps so far, the line's time) of each ``[initial]``/``[after step
+    k]`` report with an end-to-end success."""
+    out: list[tuple[int, float, int, float]] = []
     steps = 0
-    for line in log.read_text().splitlines():
+    for line in log.read_text().splitlines() if log.exists() else []:
         if m := TRAINED.search(line):
             steps += int(m.group(1))
-        if (m := E2E.search(line)) and float(m.group(3)) >= until:
+        if m := E2E.search(line):
             when = time.mktime(time.strptime(line[:19], "%Y-%m-%d %H:%M:%S"))
-            return int(m.group(2) or 0), float(m.group(3)), steps, when
-    return None
+            out.append((int(m.group(2) or 0), float(m.group(3)), steps, when))
+    return out
+
+
+def reached(log: Path, until: float) -> tuple[int, float, int, float] | None:
+    """The first report at or above ``until`` (as the log rounds it)."""
+    return next((r for r in reports(log) if r[1] >= until), None)
+
+
+def at_bar(run: Path) -> tuple[int, float, int, float] | None:
+    """The report a run stopped at, if ``--until`` stopped it: its last (the loop compares the
+    exact success, which the log rounds)."""
+    summary = run / "summary.json"
+    if not summary.exists() or "reached --until" not in json.loads(summary.read_text()).get(
+        "stop_reason", ""
+    ):
+        return None
+    return reports(run / "refinement.log")[-1]
 
 
 def arm(text: str) -> tuple[str, list[str]]:
     name, eq, flags = text.partition("=")
     if not eq or not name:
         raise argparse.ArgumentTypeError(f'an arm is NAME="FLAGS", got {text!r}')
-    return name, shlex.split(flags)
+    out = shlex.split(flags)
+    if any(f == "--until" or f.startswith("--until=") for f in out):
+        raise argparse.ArgumentTypeError(f"arm {name!r}: the bar is time_to's own --until")
+    return name, out
+
+
+def bar(text: str) -> float:
+    x = float(text)
+    if not 0.0 < x <= 1.0:
+        raise argparse.ArgumentTypeError(f"--until must be in (0, 1], got {text}")
+    return x
 
 
 def race(args: argparse.Namespace, seed: int, commit: str) -> list[dict[str, Any]]:
@@ -76,7 +101,7 @@ def race(args: argparse.Namespace, seed: int, commit: str) -> list[dict[str, Any
             for name, flags in args.arm:
                 if name in rows or (rc := procs[name].poll()) is None:
                     continue
-                hit = reached(outs[name] / "refinement.log", args.until)
+                hit = at_bar(outs[name])
                 rows[name] = {
                     "target": args.target,
                     "seed": seed,
@@ -106,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("target")
     ap.add_argument("--seeds", default="0")
-    ap.add_argument("--until", type=float, default=0.8)
+    ap.add_argument("--until", type=bar, default=0.8)
     ap.add_argument(
         "--arm",
         action="append",

@@ -35,6 +35,7 @@ LEGACY = {
     "warm_start": False,
     "hop_keep": 0.0,
     "route_first": 0.0,
+    "until": 0.0,
 }
 
 
@@ -272,11 +273,17 @@ class RunConfig:
 
     def recommended_note(self, target: str) -> str:
         """For the run log: the target's recommended options and where this run departs from
-        them ('' when it has none)."""
+        them or, for the options they leave out, from the defaults ('' when it has none; the
+        seed is on the log's first line)."""
         rec = recommended(target)
         if not rec:
             return ""
         other = [_flag(k, getattr(self, k)) for k, v in rec.items() if getattr(self, k) != v]
+        other += [
+            _flag(f.name, getattr(self, f.name))
+            for f in dataclasses.fields(self)
+            if f.name not in rec and f.name != "seed" and getattr(self, f.name) != f.default
+        ]
         return (
             f"options recommended for {target}: "
             + " ".join(_flag(k, v) for k, v in rec.items())

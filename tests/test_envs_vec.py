@@ -144,3 +144,12 @@ def test_batched_resets_draw_what_single_envs_draw(boxes: list[Any]) -> None:
     rngs = [np.random.default_rng(k) for k in range(n)]
     alone = np.concatenate([sampler(np.random.default_rng(k), 1) for k in range(n)])
     np.testing.assert_array_equal(sampler.draw_each(rngs), alone)
+
+
+def test_a_bad_seed_is_refused_at_the_reset_that_gives_it() -> None:
+    # generators are made when first drawn from, but a seed is checked when it is given
+    sc = envs.get_scenario("dirl16")
+    vec = RoomsVecEnv(sc.layout, 2, start=np.array([[4.0, 4.0], [14.0, 4.0]]))
+    vec.seed(-1)
+    with pytest.raises(EnvError, match="env 0's seed must be an int >= 0, got -1"):
+        vec.reset()

@@ -78,19 +78,26 @@ def test_time_to_races_two_arms_and_stops_each_at_the_bar(tmp_path: Path) -> Non
     assert time_to.reached(log, 0.8)[:3] == (1, 0.84, 9216)  # type: ignore[index]
     assert time_to.reached(log, 0.9) is None
     out = tmp_path / "time_to.json"
-    tiny = "--timesteps 2048 --n-eval 20 --max-refinements 1"
-    argv = ["reach9", "--until", "0.0", "--runs", str(tmp_path / "runs"), "--out", str(out)]
+    tiny = "--timesteps 1000 --n-eval 16 -p 0.3 --max-refinements 1"  # 0.125 at [initial]
+    argv = ["reach9", "--until", "0.1", "--runs", str(tmp_path / "runs"), "--out", str(out)]
     assert time_to.main([*argv, "--arm", f"a={tiny}", "--arm", f"b={tiny} --hop-keep 0.9"]) == 0
     rows = {r["arm"]: r for r in json.loads(out.read_text())["rows"]}
     assert sorted(rows) == ["a", "b"] and rows["b"]["flags"].endswith("--hop-keep 0.9")
-    for name, r in rows.items():  # each run ends by itself (at the bar or its own end)
-        assert (tmp_path / "runs" / f"{name}-seed0" / "summary.json").exists()
-        assert r["returncode"] == 0 and (r["seconds"] is None or r["success"] >= 0.0)
+    for name, r in rows.items():  # each run ends by itself, at the bar or its own end
+        summary = json.loads((tmp_path / "runs" / f"{name}-seed0" / "summary.json").read_text())
+        assert r["returncode"] == 0
+        assert (r["seconds"] is not None) == ("reached --until 0.1" in summary["stop_reason"])
+        assert r["seconds"] is None or r["success"] >= 0.1
+    assert any(r["seconds"] is not None for r in rows.values())
     with pytest.raises(SystemExit, match="exists"):
         time_to.main([*argv, "--arm", f"a={tiny}"])
     with pytest.raises(SystemExit):  # argparse: an arm without flags, two arms of one name
         time_to.main([*argv, "--arm", "a"])
     with pytest.raises(SystemExit):
         time_to.main([*argv, "--arm", f"c={tiny}", "--arm", f"c={tiny}"])
+    with pytest.raises(SystemExit):  # the bar is time_to's: in (0, 1], not an arm's flag
+        time_to.main([*argv, "--arm", f"d={tiny} --until 0.5"])
+    with pytest.raises(SystemExit):
+        time_to.main([*argv[:1], "--until", "0", "--arm", f"e={tiny}"])
     t = time_to.reached(log, 0.8)
     assert t is not None and t[3] - time_to.reached(log, 0.5)[3] == 4.0  # type: ignore[index]

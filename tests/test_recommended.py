@@ -38,5 +38,8 @@ def test_the_run_log_says_where_a_run_departs_from_them() -> None:
     assert note.endswith("(this run uses them)")
     note = RunConfig.for_target("random100", timesteps=1000).recommended_note("random100")
     assert note.endswith("(this run has --timesteps 1000)")
+    # an option the recommendation leaves out is named where it is not the default
+    note = RunConfig.for_target("random100", seed=3, route_first=0.5).recommended_note("random100")
+    assert note.endswith("(this run has --route-first 0.5)")
     assert RunConfig().recommended_note("reach9") == ""
     assert RunConfig.for_target("random100").max_refinements == rec["max_refinements"]

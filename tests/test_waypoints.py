@@ -20,14 +20,15 @@ from verify.witness import verify_step
 FINE = np.array([0.25, 0.25])
 
 
-def _sight(free: list[tuple[float, float, float, float]]) -> Sight:
+def _sight(free: list[tuple[float, float, float, float]], fine: np.ndarray = FINE) -> Sight:
     """Explored space: the fine cells whose centres lie in one of the boxes (x0, x1, y0, y1)."""
     cells = set()
-    for i, j in itertools.product(range(-4, 60), repeat=2):
-        x, y = (i + 0.5) * 0.25, (j + 0.5) * 0.25
+    n = int(np.ceil(15.0 / float(np.min(fine))))
+    for i, j in itertools.product(range(-4, n), repeat=2):
+        x, y = (i + 0.5) * fine[0], (j + 0.5) * fine[1]
         if any(x0 <= x <= x1 and y0 <= y <= y1 for x0, x1, y0, y1 in free):
             cells.add((i, j))
-    return Sight(frozenset(cells), np.zeros(2), FINE)
+    return Sight(frozenset(cells), np.zeros(2), fine)
 
 
 # an L-shaped corridor two units wide: along y in [0, 2], then up x in [8, 10]
@@ -153,15 +154,18 @@ def _seen_reference(
 def test_lines_are_seen_as_the_line_by_line_rule_says() -> None:
     from refine.waypoints import seen_boxes
 
-    for k in range(6):
+    for k in range(16):
         rng = np.random.default_rng(k)
+        # cells of one size, and (as an archive over a non-square state box has) of two
+        fine = FINE if k % 2 == 0 else np.array([0.25, 0.4])
         s = _sight(
             [
                 tuple(sorted(rng.uniform(0, 12, 2))) + tuple(sorted(rng.uniform(0, 12, 2)))
                 for _ in range(4)
-            ]
-        )  # type: ignore[misc]
-        sources, targets = rng.uniform(-1, 13, (5, 2)), rng.uniform(-1, 13, (7, 2))
+            ],  # type: ignore[misc]
+            fine,
+        )
+        sources, targets = rng.uniform(-1, 13, (12, 2)), rng.uniform(-1, 13, (7, 2))
         # one box for every target (as plan asks) and one of each target's own
         boxes = [np.full((7, 2), z) for z in (0.5, 1.5)] + [rng.uniform(0.2, 1.5, (7, 2))]
         for b in boxes:

@@ -112,6 +112,8 @@ class RoomsVecEnv(EdgeVecEnv):
             if unknown:
                 raise EnvError(f"unknown reset options {sorted(unknown)}")
             if seed is not None:
+                if not (isinstance(seed, int) and seed >= 0):  # as seeding.np_random asks
+                    raise EnvError(f"env {k}'s seed must be an int >= 0, got {seed!r}")
                 self._rngs[k], self._seeded[k] = None, seed
         states = self._draw("start", self.start_source, idx, options, "state")
         check_all_free(self.layout, states, "start state")
