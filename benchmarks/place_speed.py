@@ -12,13 +12,10 @@ arm; the new arm is the working tree's.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 from types import ModuleType
@@ -29,27 +26,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # run from a checkout
 
+from benchmarks.oldcode import git, module_at  # noqa: E402
+
 OUT = ROOT / "benchmarks" / "results" / "place_speed.json"
 #: (layout, edge): edges that the runs of benchmarks/results/time_to.json route
 CASES = [(3, ("START_1", "M2")), (0, ("M1", "MG"))]
-
-
-def _old(ref: str) -> ModuleType:
-    """``refine/waypoints.py`` as it was at ``ref``, as a module of its own."""
-    text = subprocess.run(
-        ["git", "-C", str(ROOT), "show", f"{ref}:refine/waypoints.py"],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
-    path = Path(tempfile.mkdtemp()) / "waypoints_old.py"
-    path.write_text(text)
-    spec = importlib.util.spec_from_file_location("waypoints_old", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _case(layout: int, edge: tuple[str, str]) -> tuple[Any, ...]:
@@ -98,13 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
-    old = _old(args.base)
-    base = subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", "--short", args.base],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout.strip()
+    old = module_at(args.base, "refine/waypoints.py", "waypoints_old")
+    base = git("rev-parse", "--short", args.base)
     rows, loads = [], [os.getloadavg()[0]]
     for layout, edge in CASES:
         case = _case(layout, edge)
@@ -131,12 +107,7 @@ def main(argv: list[str] | None = None) -> int:
             }
         )
         print(f"layout {layout} {edge}: {med['old']:.2f} s -> {med['new']:.2f} s", flush=True)
-    head = subprocess.run(
-        ["git", "-C", str(ROOT), "describe", "--always", "--dirty"],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout.strip()
+    head = git("describe", "--always", "--dirty")
     doc = {
         "benchmark": "place_speed",
         "base": base,

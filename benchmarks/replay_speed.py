@@ -21,13 +21,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 import json
 import os
 import platform
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -48,19 +45,9 @@ BASELINE = "f747280"
 
 def old_module() -> Any:
     """``envs/gym_replay.py`` as it was at the baseline commit."""
-    src = subprocess.run(
-        ["git", "-C", str(ROOT), "show", f"{BASELINE}:envs/gym_replay.py"],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
-    path = Path(tempfile.mkdtemp()) / "old_gym_replay.py"
-    path.write_text(src)
-    spec = importlib.util.spec_from_file_location("old_gym_replay", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from benchmarks.oldcode import module_at
+
+    return module_at(BASELINE, "envs/gym_replay.py", "old_gym_replay")
 
 
 class Push:

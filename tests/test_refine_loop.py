@@ -124,14 +124,23 @@ def test_an_unsound_candidate_is_rejected_and_never_trained(
     assert [kw.get("end_to_end", True) for kw in fake.calls] == [True, False]
 
 
-def test_a_candidate_that_does_not_help_is_not_accepted(monkeypatch: pytest.MonkeyPatch) -> None:
+def _smaller_goal(monkeypatch: pytest.MonkeyPatch) -> tuple[AbstractGraph, EdgeKey]:
+    """:func:`_graph` and its edge START -> GOAL, with ReachRefine's one candidate patched in:
+    the same graph with a smaller goal."""
     g = _graph()
     e = ("START", "GOAL")
-    fake = FakeLearner(lambda graph: FakeResult(graph, {e: FakeRollouts(0.3)}, ("START", "GOAL")))
     V = dict(g.vertices)
     V["GOAL"] = Region.box([8, 8], [9, 10])
-    c = Candidate("reach_refine", e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), "x")
-    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [c])
+    cand = Candidate(
+        "reach_refine", e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), "a smaller goal"
+    )
+    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [cand])
+    return g, e
+
+
+def test_a_candidate_that_does_not_help_is_not_accepted(monkeypatch: pytest.MonkeyPatch) -> None:
+    g, e = _smaller_goal(monkeypatch)
+    fake = FakeLearner(lambda graph: FakeResult(graph, {e: FakeRollouts(0.3)}, ("START", "GOAL")))
     out = autospec(g, object(), fake, RefineConfig(), lambda s: None)  # type: ignore[arg-type]
     assert len(out.chain.steps) == 0 and out.attempts[0].verified and not out.attempts[0].accepted
 
@@ -289,14 +298,7 @@ def test_of_tied_weak_edges_one_a_paper_procedure_can_refine_comes_first() -> No
 def test_a_retry_round_tries_every_weak_edge_again_from_new_seeds(
     monkeypatch: pytest.MonkeyPatch, retries: int
 ) -> None:
-    g = _graph()
-    e = ("START", "GOAL")
-    V = dict(g.vertices)
-    V["GOAL"] = Region.box([8, 8], [9, 10])
-    cand = Candidate(
-        "reach_refine", e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), "a smaller goal"
-    )
-    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [cand])
+    g, e = _smaller_goal(monkeypatch)
     fake = FakeLearner(lambda graph: None)
     # the coarse graph 0.5; the candidate's first training 0.4 (not kept), its retry 0.9
     outcomes = iter([0.5, 0.4, 0.9])
@@ -324,14 +326,7 @@ def test_a_retry_round_tries_every_weak_edge_again_from_new_seeds(
 def test_a_run_stops_once_its_measured_end_to_end_success_reaches_until(
     monkeypatch: pytest.MonkeyPatch, coarse: float, steps: int
 ) -> None:
-    g = _graph()
-    e = ("START", "GOAL")
-    V = dict(g.vertices)
-    V["GOAL"] = Region.box([8, 8], [9, 10])
-    cand = Candidate(
-        "reach_refine", e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), "a smaller goal"
-    )
-    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [cand])
+    g, e = _smaller_goal(monkeypatch)
     # the product stays below the bar: the measured end-to-end success is what counts
     outcomes = iter([coarse, 0.9, 0.95])
     fake = FakeLearner(lambda graph: None)
@@ -366,14 +361,7 @@ def test_a_step_whose_whole_graph_does_worse_beyond_doubt_is_refused(
     """Its route reaches p, but measured end to end it lowers today's 0.80 [0.77, 0.83] (its
     interval wholly below): refused, the chain stays as it was; intervals that overlap (lower
     by chance, perhaps): accepted."""
-    g = _graph()
-    e = ("START", "GOAL")
-    V = dict(g.vertices)
-    V["GOAL"] = Region.box([8, 8], [9, 10])
-    good = Candidate(
-        "reach_refine", e, g.replace(vertices=V), {v: v for v in V}, (e,), (e,), "smaller goal"
-    )
-    monkeypatch.setattr(loop, "candidates", lambda *a, **k: [good])
+    g, e = _smaller_goal(monkeypatch)
 
     def outcome(graph: AbstractGraph) -> FakeResult:
         p, ci = (0.8, (0.77, 0.83)) if graph is g else (after, (after - 0.03, hi))
