@@ -252,3 +252,19 @@ def test_keeping_confirmed_hops_is_an_option_off_by_default() -> None:
         RunConfig(hop_keep=1.5)
     with pytest.raises(LearnError, match="hop_keep_at must be in"):
         LearnConfig(hop_keep_at=0.0)
+
+
+def test_an_edge_stopped_at_a_confirmed_check_keeps_that_network_not_a_refuted_better_one(
+    nine: tuple[AbstractGraph, envs.RoomsEdgeEnvFactory], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    captured: dict[str, dict[str, np.ndarray]] = {}
+    s = session(nine, stop_at=0.85, confirm=8, edge_timesteps=2048)
+    # a check of 1.0 after 256 timesteps refuted (13/16 < 0.85), one of 7/8 after 512
+    # confirmed (15/16): the run stops there, below its best check, with the confirmed network
+    checks = {256: 1.0, 512: 0.875}
+    monkeypatch.setattr(EdgeTrainer, "evaluate", confirming(captured, {256: 5, 512: 8}, checks))
+    t = best_of_restarts(EdgeTrainer(s.job(FIRST), s.factory), [])
+    assert t.reached_stop and t.timesteps == 512 and t.best == 1.0
+    got, want, refuted = params(t), captured["confirm512"], captured["confirm256"]
+    assert all(np.array_equal(got[k], want[k]) for k in want)
+    assert not all(np.array_equal(got[k], refuted[k]) for k in want)

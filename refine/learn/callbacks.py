@@ -206,7 +206,9 @@ class StopAtBudget(TrainCallback):
 
 class KeepBest(_Best):
     """Remember the parameters of the best check; if training ends below it (patience, budget),
-    restore them (a small-batch PPO's policy can swing between checks)."""
+    restore them (a small-batch PPO's policy can swing between checks). An edge that stopped
+    at a confirmed ``stop_at`` keeps the network that was confirmed: an earlier, higher check
+    may be one whose confirmation refuted it."""
 
     def on_training_start(self) -> None:
         super().on_training_start()
@@ -222,7 +224,7 @@ class KeepBest(_Best):
         return super().on_check(check)
 
     def on_training_end(self) -> None:
-        if self.params is not None and self.last < self.best:
+        if self.params is not None and self.last < self.best and not self.trainer.reached_stop:
             self.trainer.policy.model.policy.load_state_dict(self.params)
 
 
