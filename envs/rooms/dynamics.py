@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from envs.errors import EnvError
+from envs.rooms import kernel
 from envs.rooms.layout import RoomsLayout
 from envs.types import BoolArray, FloatArray
 
@@ -83,8 +84,20 @@ def segment_allowed(layout: RoomsLayout, s1: FloatArray, s2: FloatArray) -> Bool
     """For each row, whether the segment ``s1 -> s2`` stays in the free space.
 
     Every ``s1`` must be free (raises :class:`EnvError` otherwise); segments must be shorter than
-    the wall thickness (true for every move of the dynamics).
+    the wall thickness (true for every move of the dynamics). Compiled where numba is
+    installed (:mod:`envs.rooms.kernel`, the same answers), else :func:`vectorised_allowed`.
     """
+    got = kernel.allowed(layout, s1, s2)
+    if got is None:
+        return vectorised_allowed(layout, s1, s2)
+    ok, bad = got
+    if bad >= 0:
+        raise EnvError(f"state {s1[bad].tolist()} is not in the free space of the map")
+    return ok
+
+
+def vectorised_allowed(layout: RoomsLayout, s1: FloatArray, s2: FloatArray) -> BoolArray:
+    """:func:`segment_allowed` in numpy, all rows at once."""
     k1, i1, j1, _, _ = classify(layout, s1)
     if np.any(k1 == WALL):
         bad = s1[k1 == WALL][0]

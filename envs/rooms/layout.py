@@ -143,6 +143,9 @@ class RoomsLayout:
         # the six columns classify reads, gathered in one index per point instead of six
         columns = [arrs[f"{a}_{k}"] for a in "xy" for k in ("open", "lo", "hi")]
         arrs["doors"] = np.stack(columns, axis=-1).astype(np.float64)
+        # the compiled wall test's door faces (envs.rooms.kernel): x then y, lo, hi, direction
+        faces = [np.stack([arrs[f"{a}_{k}"] for k in ("lo", "hi", "dir")], -1) for a in "xy"]
+        arrs["faces"] = np.stack(faces).astype(np.float64)
         object.__setattr__(self, "_arrays", arrs)
         start = self.start if self.start is not None else self.room_center((0, 0))
         target = (
