@@ -4,8 +4,10 @@
         --arm off="--hop-keep 0" --arm on="--hop-keep 0.995"
 
 For each seed every arm's run starts at once (one process each, ``--workers 1``: a machine of
-two cores runs two arms without oversubscribing), from the scenario's recommended options plus
-the arm's flags and ``--until``: a run ends at the first ``[initial]``/``[after step k]``
+two cores runs two arms without oversubscribing), or with ``--alone`` one after the other,
+each with the machine to itself and a worker per core (``--workers 0``: the time a user of
+the machine sees); from the scenario's recommended options plus the arm's flags and
+``--until``: a run ends at the first ``[initial]``/``[after step k]``
 report whose measured end-to-end success reaches the bar (resumed with a higher one, it carries
 on), or where it would have ended without one. Each row: the arm, seed, seconds to the bar
 (``null`` if never reached), the success and step then, the timesteps of the log's
@@ -82,23 +84,26 @@ def bar(text: str) -> float:
     return x
 
 
-def race(args: argparse.Namespace, seed: int, commit: str) -> list[dict[str, Any]]:
-    """Every arm's run of ``seed`` at once, each stopped at the bar; a row per arm."""
-    outs = {name: args.runs / f"{name}-seed{seed}" for name, _ in args.arm}
+def race(
+    args: argparse.Namespace, seed: int, commit: str, arms: list[tuple[str, list[str]]]
+) -> list[dict[str, Any]]:
+    """The runs of ``seed`` under ``arms`` at once, each stopped at the bar; a row per arm."""
+    workers = "0" if args.alone else "1"
+    outs = {name: args.runs / f"{name}-seed{seed}" for name, _ in arms}
     if taken := [str(o) for o in outs.values() if o.exists()]:
         sys.exit(f"error: {', '.join(taken)} exists; remove it or pass another --runs")
     procs: dict[str, subprocess.Popen[bytes]] = {}
     t0, loads, rows = time.time(), [os.getloadavg()[0]], {}
     try:
-        for name, flags in args.arm:
+        for name, flags in arms:
             cmd = [sys.executable, "-m", "refine", "run", args.target, "--seed", str(seed)]
-            cmd += ["--workers", "1", "--no-progress", "--quiet", "--out", str(outs[name])]
+            cmd += ["--workers", workers, "--no-progress", "--quiet", "--out", str(outs[name])]
             cmd += ["--until", str(args.until)]
             procs[name] = subprocess.Popen([*cmd, *flags], stdout=subprocess.DEVNULL)
         while len(rows) < len(procs):
             time.sleep(5)
             loads.append(os.getloadavg()[0])
-            for name, flags in args.arm:
+            for name, flags in arms:
                 if name in rows or (rc := procs[name].poll()) is None:
                     continue
                 hit = at_bar(outs[name])
@@ -113,6 +118,7 @@ def race(args: argparse.Namespace, seed: int, commit: str) -> list[dict[str, Any
                     "success": None if hit is None else hit[1],
                     "timesteps": None if hit is None else hit[2],
                     "returncode": rc,
+                    "placement": "alone, a worker per core" if args.alone else "side by side",
                     "commit": commit,
                 }
                 if rc != 0:
@@ -139,6 +145,11 @@ def main(argv: list[str] | None = None) -> int:
         type=arm,
         help='NAME="FLAGS", e.g. on="--hop-keep 0.995" (one or more, names unique)',
     )
+    ap.add_argument(
+        "--alone",
+        action="store_true",
+        help="run the arms one after the other, each with a worker per core",
+    )
     ap.add_argument("--runs", type=Path, default=Path("runs/time_to"))
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
@@ -148,7 +159,8 @@ def main(argv: list[str] | None = None) -> int:
     commit = experiments._commit()
     old = json.loads(args.out.read_text()) if args.out.exists() else {"rows": []}
     for seed in [int(s) for s in args.seeds.split(",")]:
-        rows = race(args, seed, commit)
+        groups = [[a] for a in args.arm] if args.alone else [args.arm]
+        rows = [row for arms in groups for row in race(args, seed, commit, arms)]
         old["rows"].extend(rows)
         tmp = args.out.with_suffix(".tmp")
         tmp.write_text(json.dumps(old, indent=1) + "\n")

@@ -89,6 +89,12 @@ def test_time_to_races_two_arms_and_stops_each_at_the_bar(tmp_path: Path) -> Non
         assert (r["seconds"] is not None) == ("reached --until 0.1" in summary["stop_reason"])
         assert r["seconds"] is None or r["success"] >= 0.1
     assert any(r["seconds"] is not None for r in rows.values())
+    assert {r["placement"] for r in rows.values()} == {"side by side"}
+    alone = ["--runs", str(tmp_path / "alone"), "--out", str(tmp_path / "alone.json"), "--alone"]
+    assert time_to.main([*argv[:3], *alone, "--arm", f"a={tiny}"]) == 0
+    (row,) = json.loads((tmp_path / "alone.json").read_text())["rows"]
+    run = json.loads((tmp_path / "alone" / "a-seed0" / "run.json").read_text())
+    assert row["placement"] == "alone, a worker per core" and run["options"]["workers"] == 0
     with pytest.raises(SystemExit, match="exists"):
         time_to.main([*argv, "--arm", f"a={tiny}"])
     with pytest.raises(SystemExit):  # argparse: an arm without flags, two arms of one name
