@@ -251,11 +251,16 @@ def _checked(graph: AbstractGraph, trajectory: np.ndarray) -> np.ndarray:
 
 def _reach(graph: AbstractGraph, Z: np.ndarray, first: np.ndarray) -> dict[str, np.ndarray]:
     """The reach sets of the trajectories laid end to end in ``Z``, ``first`` their first
-    indices: a scan over the vertices in topological order, each edge in one vector pass."""
+    indices: a scan over the vertices in topological order, each edge in one vector pass.
+
+    Regions are tested only where their answer can matter: an edge's safe set at the indices
+    at or after a reach of its source in their own trajectory (an unsafe state before the
+    reach a run starts from cannot break it), a vertex's region at the indices the edge
+    would justify. On a long path most states lie before most vertices are reached, and
+    testing every region on every state of a thousand runs was most of the verdicts' time."""
     n = Z.shape[0]
-    inside = {v: r.contains(Z) for v, r in graph.vertices.items()}
     R = {v: np.zeros(n, dtype=bool) for v in graph.vertices}
-    R[graph.source][first] = inside[graph.source][first]
+    R[graph.source][first] = graph.vertices[graph.source].contains(Z[first])
     order = graph.topological_order()
     if order is None:
         raise GraphError(f"the graph has a cycle {graph.find_cycle()}; abstract graphs are DAGs")
@@ -266,13 +271,17 @@ def _reach(graph: AbstractGraph, Z: np.ndarray, first: np.ndarray) -> dict[str, 
     for u in order:
         if not R[u].any():
             continue
-        # the last index <= t reached at u in t's own trajectory, and the last unsafe index
-        # < t (-1: none); an earlier trajectory's unsafe index lies before every reach
+        # the last index <= t reached at u in t's own trajectory (-1: none)
         reached = np.maximum.accumulate(np.where(R[u], steps, -1))
         reached[reached < begins] = -1
+        live = np.flatnonzero(reached >= 0)
+        since = reached[live]
         for v in graph.successors(u):
-            unsafe = np.where(graph.edges[(u, v)].contains(Z), -1, steps)
+            # the last unsafe index < t among the live ones: every state in [since, t) is
+            # live, so the unsafe states left out all lie before ``since``
+            unsafe = np.where(graph.edges[(u, v)].contains(Z[live]), -1, live)
             broken = np.concatenate(([-1], np.maximum.accumulate(unsafe)[:-1]))
             # at v at t: some i <= t is reached at u and every state in [i, t) is safe
-            R[v] |= inside[v] & (reached > broken)
+            cand = live[since > broken]
+            R[v][cand[graph.vertices[v].contains(Z[cand])]] = True
     return R

@@ -218,8 +218,9 @@ def test_the_monitor_reach_sets_match_a_step_by_step_scan() -> None:
         f, dim, Z, _ = case(seed)
         g = compile_formula(f, dim)
         runs = [Z, *(Z[: int(rng.integers(1, len(Z) + 1))] for _ in range(4)), Z[::-1], Z[:1]]
-        want = [g.satisfies(z) for z in runs]
+        want = [any(step_by_step(g, z)[v].any() for v in g.finals) for z in runs]
         assert satisfies_all(g, runs).tolist() == want, format_formula(f)
+        assert [g.satisfies(z) for z in runs] == want
     assert satisfies_all(g, []).shape == (0,)
 
 

@@ -41,6 +41,15 @@ def test_strict_rows_exclude_their_boundary() -> None:
     assert p.contains(np.array([[1.0, 0.0]])).tolist() == [False]
 
 
+def test_float_membership_of_strict_and_closed_rows_on_their_boundaries() -> None:
+    # x < 1 (strict), y <= 1 (closed), x >= 0 (closed): each boundary point either way
+    p = Polytope.from_rows([[1, 0], [0, 1], [-1, 0]], [1, 1, 0], strict=[True, False, False], dim=2)
+    pts = np.array([[1, 0.5], [0.5, 1], [0, 0.5], [0.999, 0.999], [0.5, 1.001], [-0.001, 0]])
+    assert p.contains(pts).tolist() == [False, True, True, True, False, False]
+    closed = Polytope.from_rows([[1, 0], [0, 1]], [1, 1], dim=2)
+    assert closed.contains(pts[:2]).tolist() == [True, True]
+
+
 def test_stacking_keeps_the_original_rows_first() -> None:
     b = Polytope.box([0, 0], [4, 4])
     c = b.cut([1, 1], 5).intersect(Polytope.box([1, 1], [3, 3]))

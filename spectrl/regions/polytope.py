@@ -171,7 +171,9 @@ class Polytope:
         else:
             lhs = X @ self.A_float.T
             rhs = self.b_float + tol
-            ok = np.where(self._strict_mask, lhs < rhs, lhs <= rhs)
+            ok = lhs <= rhs
+            if self._strict_mask.any():  # most regions have no strict row: one comparison
+                ok &= np.where(self._strict_mask, lhs < rhs, True)
             out = np.all(ok, axis=1)
         return out if np.ndim(points) == 2 else out[:1]
 
