@@ -30,6 +30,7 @@ from torch import nn
 
 from envs.types import FloatArray
 from refine.learn.ppo import ObsScaler, PPOConfig, set_threads, silenced
+from refine.parallel.base import digest
 from spectrl.atomic import atomic_path, atomic_write_text
 from spectrl.errors import LearnError
 from spectrl.graph import EdgeKey
@@ -169,9 +170,13 @@ class EdgePolicy:
     def __getstate__(self) -> dict[str, Any]:
         # An SB3 model holds its training env (closures, simulators); a policy travels as the
         # model's own zip, so jobs can go to worker processes.
-        # the estimates hold their factory, which stays here; which estimates are known goes
-        # along (DiRL's scope asks it: a worker must leave out the edges this process would)
-        state: dict[str, Any] = {**self.__dict__, "estimates": dict.fromkeys(self.estimates)}
+        # the estimates go along (DiRL's scope asks which are known, and a worker that has an
+        # estimate's rollouts need not roll them out again), each with its factory's digest
+        # in place of the factory, which stays here
+        known = {
+            k: (f if isinstance(f, str) else digest(f), ro) for k, (f, ro) in self.estimates.items()
+        }
+        state: dict[str, Any] = {**self.__dict__, "estimates": known}
         buf = io.BytesIO()
         self.model.save(buf, exclude=["env"])
         state["model"] = buf.getvalue()

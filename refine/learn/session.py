@@ -43,7 +43,7 @@ from refine.learn.trainer import (
     edge_tensorboard,
     finish,
 )
-from refine.parallel.base import Executor
+from refine.parallel.base import Executor, same_digest
 from spectrl.errors import LearnError
 from spectrl.graph import AbstractGraph, EdgeKey
 
@@ -296,7 +296,7 @@ class Session:
         t0 = time.perf_counter()
         job, pol = self.job(edge), self.policies[edge]
         hit = pol.estimates.get(job.estimate_key())
-        if hit is not None and hit[0] is self.factory:
+        if hit is not None and (hit[0] is self.factory or same_digest(hit[0], self.factory)):
             ro = hit[1]
             self.kept.add(edge)
         else:

@@ -74,12 +74,31 @@ class Shared:
 
 #: the shared arguments this process has unpickled, by digest
 _SHARED: dict[str, Shared] = {}
+#: the content digest of objects by identity (each held, so that its id stays its own)
+_DIGESTS: dict[int, tuple[Any, str]] = {}
 
 
 def _shared(digest: str, blob: bytes) -> Shared:
     if digest not in _SHARED:
         _SHARED[digest] = Shared(pickle.loads(blob))
+        _DIGESTS[id(_SHARED[digest].obj)] = (_SHARED[digest].obj, digest)
     return _SHARED[digest]
+
+
+def digest(obj: Any) -> str:
+    """The digest ``Shared(obj)`` travels by (in a worker, the one ``obj`` came with): what a
+    process holds of another's factory, so that rollouts made with it are known for its copy.
+    Taken once per object; a changed object only misses (its copies travel by a new one)."""
+    got = _DIGESTS.get(id(obj))
+    if got is None or got[0] is not obj:
+        blob = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+        got = _DIGESTS[id(obj)] = (obj, hashlib.sha256(blob).hexdigest())
+    return got[1]
+
+
+def same_digest(held: Any, obj: Any) -> bool:
+    """Whether ``held`` is the digest of ``obj`` (another process's copy of it)."""
+    return isinstance(held, str) and held == digest(obj)
 
 
 #: the name of the job this process is running ('' between jobs)
