@@ -7,12 +7,12 @@ For each seed every arm's run starts at once (one process each, ``--workers 1``:
 two cores runs two arms without oversubscribing), or with ``--alone`` one after the other,
 each with the machine to itself and a worker per core (``--workers 0``: the time a user of
 the machine sees); from the scenario's recommended options plus the arm's flags and
-``--until``: a run ends at the first ``[initial]``/``[after step k]``
-report whose measured end-to-end success reaches the bar (resumed with a higher one, it carries
-on), or where it would have ended without one. Each row: the arm, seed, seconds to the bar
-(``null`` if never reached), the success and step then, the timesteps of the log's
-``trained`` lines up to it, the run's return code and the load averages seen (a child that
-exits with an error gets a warning too). Rows are appended to
+``--until``: a run ends at the first ``[initial]``/``[after step k]`` report whose measured
+end-to-end success reaches the bar (resumed with a higher one, it carries on), or where it
+would have ended without one. Each row: the arm, seed, seconds to the bar (``null`` if never
+reached), the success and step then, the timesteps of the log's ``trained`` lines up to it,
+the run's return code, the load averages seen and the machine's speed before and after
+(:func:`probe`); a child that exits with an error gets a warning too. Rows are appended to
 ``benchmarks/results/time_to.json``.
 """
 
@@ -84,6 +84,36 @@ def bar(text: str) -> float:
     return x
 
 
+def probe(repeats: int = 3) -> float:
+    """Milliseconds of a fixed piece of a run's work (a PPO minibatch's forward and backward
+    passes, one torch thread, and a rooms step of 32 envs, 200 times each; the best of
+    ``repeats``): how fast the machine is just now. A shared machine's speed drifts -- the
+    same step of 32 envs took 34 and 67 us an hour apart here -- so seconds measured at
+    different times are read beside it."""
+    import numpy as np
+    import torch
+
+    from envs.rooms import grid_layout
+    from envs.rooms.dynamics import step_states
+
+    torch.set_num_threads(1)
+    gen = torch.Generator().manual_seed(0)
+    net = torch.nn.Sequential(
+        torch.nn.Linear(4, 64), torch.nn.Tanh(), torch.nn.Linear(64, 64), torch.nn.Tanh()
+    )
+    x = torch.rand(512, 4, generator=gen)
+    layout, rng = grid_layout(3, 3), np.random.default_rng(0)
+    s = np.tile([4.0, 4.0], (32, 1))
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(200):
+            net(x).sum().backward()
+            s = step_states(layout, s, rng.uniform(-1, 1, (32, 2)))
+        best = min(best, time.perf_counter() - t0)
+    return round(1e3 * best, 1)
+
+
 def race(
     args: argparse.Namespace, seed: int, commit: str, arms: list[tuple[str, list[str]]]
 ) -> list[dict[str, Any]]:
@@ -93,6 +123,7 @@ def race(
     if taken := [str(o) for o in outs.values() if o.exists()]:
         sys.exit(f"error: {', '.join(taken)} exists; remove it or pass another --runs")
     procs: dict[str, subprocess.Popen[bytes]] = {}
+    speed = [probe()]
     t0, loads, rows = time.time(), [os.getloadavg()[0]], {}
     try:
         for name, flags in arms:
@@ -130,6 +161,7 @@ def race(
                 proc.wait()
     for row in rows.values():
         row["load_average"] = f"{min(loads):.1f}-{max(loads):.1f}"
+        row["probe_ms"] = [*speed, probe()]  # before and after (benchmarks/time_to.probe)
     return list(rows.values())
 
 

@@ -90,6 +90,7 @@ def test_time_to_races_two_arms_and_stops_each_at_the_bar(tmp_path: Path) -> Non
         assert r["seconds"] is None or r["success"] >= 0.1
     assert any(r["seconds"] is not None for r in rows.values())
     assert {r["placement"] for r in rows.values()} == {"side by side"}
+    assert all(len(r["probe_ms"]) == 2 and min(r["probe_ms"]) > 0 for r in rows.values())
     alone = ["--runs", str(tmp_path / "alone"), "--out", str(tmp_path / "alone.json"), "--alone"]
     assert time_to.main([*argv[:3], *alone, "--arm", f"a={tiny}"]) == 0
     (row,) = json.loads((tmp_path / "alone.json").read_text())["rows"]
