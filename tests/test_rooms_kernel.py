@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from envs.errors import EnvError
 from envs.rooms import Door, RoomsLayout, grid_layout, is_free, kernel
 from envs.rooms.dynamics import proposed_states, segment_allowed, vectorised_allowed
+from envs.scenarios.hundred import hundred, random_hundred
 
 pytestmark = pytest.mark.skipif(not kernel.COMPILED, reason="numba is not installed")
 
@@ -21,6 +22,8 @@ LAYOUTS = [
     ),
     grid_layout(2, 3, doors={((0, 1), (0, 2)): Door(3.0, 3.5, direction=1)}),
     grid_layout(3, 2, room_size=5.0, wall=1.5, max_speed=0.5, default_door=Door(1.0, 2.0)),
+    hundred().layout,
+    random_hundred(4242).layout,  # a generator seed no benchmark uses
 ]
 
 
@@ -52,7 +55,7 @@ def test_random_walks_through_doors_get_the_same_answers(layout: RoomsLayout) ->
 
 
 @settings(max_examples=80, deadline=None)
-@given(st.integers(0, 2), st.data())
+@given(st.integers(0, len(LAYOUTS) - 1), st.data())
 def test_points_on_faces_and_door_edges_get_the_same_answers(
     which: int, data: st.DataObject
 ) -> None:
