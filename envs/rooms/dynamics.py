@@ -14,13 +14,11 @@ from numpy.typing import NDArray
 
 from envs.errors import EnvError
 from envs.rooms import kernel
+from envs.rooms.kernel import ROOM, WALL, XPASS, YPASS
 from envs.rooms.layout import RoomsLayout
 from envs.types import BoolArray, FloatArray
 
 HEADING_SCALE = np.pi / 2
-
-# point kinds
-WALL, ROOM, XPASS, YPASS = 0, 1, 2, 3
 
 
 def _as_points(name: str, a: object) -> FloatArray:

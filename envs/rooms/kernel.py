@@ -16,6 +16,7 @@ import numpy as np
 from envs.rooms.layout import RoomsLayout
 from envs.types import BoolArray, FloatArray
 
+#: point kinds (``dynamics.classify``)
 WALL, ROOM, XPASS, YPASS = 0, 1, 2, 3
 F = TypeVar("F", bound=Callable[..., Any])
 
