@@ -120,8 +120,6 @@ def race(
     """The runs of ``seed`` under ``arms`` at once, each stopped at the bar; a row per arm."""
     workers = "0" if args.alone else "1"
     outs = {name: args.runs / f"{name}-seed{seed}" for name, _ in arms}
-    if taken := [str(o) for o in outs.values() if o.exists()]:
-        sys.exit(f"error: {', '.join(taken)} exists; remove it or pass another --runs")
     procs: dict[str, subprocess.Popen[bytes]] = {}
     speed = [probe()]
     t0, loads, rows = time.time(), [os.getloadavg()[0]], {}
@@ -189,8 +187,12 @@ def main(argv: list[str] | None = None) -> int:
     if len(set(names)) < len(names):
         ap.error(f"arm names must be unique, got {names}")
     commit = experiments._commit()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    outs = [args.runs / f"{name}-seed{seed}" for seed in seeds for name in names]
+    if taken := [str(o) for o in outs if o.exists()]:  # before any run: no row is lost
+        sys.exit(f"error: {', '.join(taken)} exists; remove it or pass another --runs")
     old = json.loads(args.out.read_text()) if args.out.exists() else {"rows": []}
-    for seed in [int(s) for s in args.seeds.split(",")]:
+    for seed in seeds:
         groups = [[a] for a in args.arm] if args.alone else [args.arm]
         rows = [row for arms in groups for row in race(args, seed, commit, arms)]
         old["rows"].extend(rows)

@@ -50,6 +50,21 @@ def test_float_membership_of_strict_and_closed_rows_on_their_boundaries() -> Non
     assert closed.contains(pts[:2]).tolist() == [True, True]
 
 
+def test_a_points_membership_does_not_depend_on_the_points_beside_it() -> None:
+    # a general cut and points near it: the answer for each point alone equals its answer
+    # in the batch (a matrix product may round one row differently with others beside it)
+    rng = np.random.default_rng(0)
+    for dim in (2, 3, 5):
+        a = rng.uniform(-1, 1, dim).round(2)
+        p = Polytope.from_rows([[str(v) for v in a]], ["1"], dim=dim)
+        X = rng.normal(0, 5, (400, dim))
+        X[:, 0] += (1 - X @ a) / a[0]  # onto the face, then within rounding of it
+        X[:, 0] += rng.choice([-1e-15, 0.0, 1e-15], 400)
+        batch = p.contains(X)
+        alone = np.array([p.contains(X[k : k + 1])[0] for k in range(len(X))])
+        assert np.array_equal(batch, alone) and 0 < batch.sum() < len(X)
+
+
 def test_stacking_keeps_the_original_rows_first() -> None:
     b = Polytope.box([0, 0], [4, 4])
     c = b.cut([1, 1], 5).intersect(Polytope.box([1, 1], [3, 3]))

@@ -89,3 +89,16 @@ def test_a_state_in_a_wall_is_refused_by_both() -> None:
     for rule in (segment_allowed, vectorised_allowed):
         with pytest.raises(EnvError, match=r"state \[9.0, 9.0\] is not in the free space"):
             rule(layout, s1, s1)
+
+
+def test_segments_of_other_shapes_are_refused_before_the_kernel_reads_them() -> None:
+    s1 = np.array([[4.0, 4.0], [14.0, 4.0]])
+    for s2 in (s1[:1], s1.ravel(), np.zeros((2, 3))):
+        with pytest.raises(EnvError, match=r"segments need \(N, 2\) start and end points"):
+            segment_allowed(LAYOUTS[0], s1, s2)
+    # float32 points are read as float64 by both rules
+    both(LAYOUTS[0], s1.astype(np.float32).astype(np.float64), s1 + 0.3)
+    assert np.array_equal(
+        segment_allowed(LAYOUTS[0], s1.astype(np.float32), s1 + 0.3),
+        vectorised_allowed(LAYOUTS[0], s1, s1 + 0.3),
+    )

@@ -85,6 +85,9 @@ def segment_allowed(layout: RoomsLayout, s1: FloatArray, s2: FloatArray) -> Bool
     the wall thickness (true for every move of the dynamics). Compiled where numba is
     installed (:mod:`envs.rooms.kernel`, the same answers), else :func:`vectorised_allowed`.
     """
+    s1, s2 = np.asarray(s1, dtype=np.float64), np.asarray(s2, dtype=np.float64)
+    if s1.ndim != 2 or s1.shape != s2.shape or s1.shape[1] != 2:
+        raise EnvError(f"segments need (N, 2) start and end points, got {s1.shape} and {s2.shape}")
     got = kernel.allowed(layout, s1, s2)
     if got is None:
         return vectorised_allowed(layout, s1, s2)

@@ -88,7 +88,9 @@ def _shared(digest: str, blob: bytes) -> Shared:
 def digest(obj: Any) -> str:
     """The digest ``Shared(obj)`` travels by (in a worker, the one ``obj`` came with): what a
     process holds of another's factory, so that rollouts made with it are known for its copy.
-    Taken once per object; a changed object only misses (its copies travel by a new one)."""
+    Taken once per object. Like the identity test it stands beside, it does not notice an
+    object changed after rollouts were made with it here; its copies sent after the change
+    travel by a new digest, so theirs miss (and are rolled out again)."""
     got = _DIGESTS.get(id(obj))
     if got is None or got[0] is not obj:
         blob = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)

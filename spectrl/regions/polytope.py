@@ -169,7 +169,13 @@ class Polytope:
         if self.n_rows == 0:
             out = np.ones(X.shape[0], dtype=bool)
         else:
-            lhs = X @ self.A_float.T
+            # coordinate by coordinate, not X @ A.T: BLAS may round a row's product
+            # differently with other rows beside it, and a point's answer must not depend
+            # on the batch it is tested in (the monitor tests subsets of a run's states)
+            A = self.A_float
+            lhs = X[:, :1] * A[:, 0]
+            for j in range(1, self.dim):
+                lhs += X[:, j : j + 1] * A[:, j]
             rhs = self.b_float + tol
             ok = lhs <= rhs
             if self._strict_mask.any():  # most regions have no strict row: one comparison
