@@ -102,3 +102,14 @@ def test_segments_of_other_shapes_are_refused_before_the_kernel_reads_them() -> 
         segment_allowed(LAYOUTS[0], s1.astype(np.float32), s1 + 0.3),
         vectorised_allowed(LAYOUTS[0], s1, s1 + 0.3),
     )
+
+
+def test_compiles_where_numba_cannot_cache() -> None:
+    # numba refuses cache=True when it finds no writable cache directory (a read-only install
+    # run by a user with no home; seen as non-root). A function whose source file does not
+    # exist takes the same refusal, so the fallback is exercised here as root too.
+    ns: dict[str, object] = {}
+    exec(compile("def twice(x):\n    return 2.0 * x\n", "<no file>", "exec"), ns)
+    compiled = kernel._jit(ns["twice"])  # type: ignore[arg-type]
+    assert compiled(1.5) == 3.0
+    assert hasattr(compiled, "py_func")  # compiled, not the plain function

@@ -24,7 +24,12 @@ try:
     import numba
 
     def _jit(f: F) -> F:
-        return cast(F, numba.njit(cache=True, nogil=True)(f))
+        try:
+            return cast(F, numba.njit(cache=True, nogil=True)(f))
+        except RuntimeError:
+            # No writable cache beside the source or in the user's cache directory (a
+            # read-only install run by a user with no home): compile in each process instead.
+            return cast(F, numba.njit(nogil=True)(f))
 
     COMPILED = True
 except ImportError:  # a platform numba has no wheel for: the vectorised rule
