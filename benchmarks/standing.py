@@ -146,6 +146,9 @@ def _options(r: dict[str, Any]) -> str:
         run += f", --hop-horizon {c['hop_horizon']:g}"
     if c.get("hop_stop", 0) > 0:  # rows from before it stopped at --stop-at
         run += f", --hop-stop {c['hop_stop']:g}"
+    for key in ("hop_keep", "route_first"):  # speed options, off (0) by default
+        if c.get(key, 0) > 0:
+            run += f", --{key.replace('_', '-')} {c[key]:g}"
     return run
 
 
