@@ -40,3 +40,15 @@ def test_an_estimate_travels_with_its_policy_and_is_known_beside_the_factorys_co
     got = other.final_eval(FIRST)
     assert FIRST in other.kept and np.array_equal(got.success, ro.success)
     assert not same_digest("0" * 64, worker_factory) and not same_digest(s.factory, s.factory)
+
+
+def test_an_objects_first_digest_is_kept_and_a_send_gives_it() -> None:
+    obj = {"rooms": [1, 2, 3]}
+    sent = pickle.dumps(Shared(obj))
+    first = digest(obj)
+    copy = pickle.loads(sent).obj
+    assert copy is not obj and digest(copy) == first  # the worker's copy: the digest it came with
+    obj["rooms"].append(4)  # as documented: a later change is not noticed here...
+    assert digest(obj) == first
+    pickle.dumps(Shared(obj))  # ...and a send after it does not move the kept digest
+    assert digest(obj) == first and pickle.loads(pickle.dumps(Shared(obj))).obj == obj

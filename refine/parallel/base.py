@@ -68,8 +68,19 @@ class Shared:
         self.obj = obj
 
     def __reduce__(self) -> tuple[Any, ...]:
-        blob = pickle.dumps(self.obj, protocol=pickle.HIGHEST_PROTOCOL)
-        return (_shared, (hashlib.sha256(blob).hexdigest(), blob))
+        return (_shared, _pickled(self.obj))
+
+
+def _pickled(obj: Any) -> tuple[str, bytes]:
+    """``obj``'s content digest and bytes. The first digest of an object is the one
+    :func:`digest` keeps (in a worker, the one it came with: pickling a copy again need not
+    give the same bytes)."""
+    blob = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    key = hashlib.sha256(blob).hexdigest()
+    held = _DIGESTS.get(id(obj))
+    if held is None or held[0] is not obj:
+        _DIGESTS[id(obj)] = (obj, key)
+    return key, blob
 
 
 #: the shared arguments this process has unpickled, by digest
@@ -88,14 +99,12 @@ def _shared(digest: str, blob: bytes) -> Shared:
 def digest(obj: Any) -> str:
     """The digest ``Shared(obj)`` travels by (in a worker, the one ``obj`` came with): what a
     process holds of another's factory, so that rollouts made with it are known for its copy.
-    Taken once per object. Like the identity test it stands beside, it does not notice an
-    object changed after rollouts were made with it here; its copies sent after the change
-    travel by a new digest, so theirs miss (and are rolled out again)."""
+    Taken once per object, when it is first sent or asked for. Like the identity
+    test it stands beside, it does not notice an object changed after rollouts were made with
+    it here; its copies sent after the change travel by a new digest, so theirs miss (and
+    are rolled out again)."""
     got = _DIGESTS.get(id(obj))
-    if got is None or got[0] is not obj:
-        blob = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-        got = _DIGESTS[id(obj)] = (obj, hashlib.sha256(blob).hexdigest())
-    return got[1]
+    return got[1] if got is not None and got[0] is obj else _pickled(obj)[0]
 
 
 def same_digest(held: Any, obj: Any) -> bool:
